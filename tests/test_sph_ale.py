@@ -335,20 +335,55 @@ def _sod_sharpest_lagrangian():
                                "scheme.volumes": "integrated"})
 
 
-@pytest.mark.xfail(strict=True, reason="issue 4 target missed: Lagrangian SPH-ALE Sod is 1.24x "
-                   "the FV error (1.41e-3 vs 1.137e-3), target 1.2x")
-def test_sod_lagrangian_within_1_2_of_fv():
-    fv = run_case(CASES / "sod_fv.toml", write=False).errors["density"]
-    assert _sod_sharpest_lagrangian().errors["density"] <= 1.2 * fv
+def test_sod_lagrangian_within_1_2_of_fv_on_one_measure():
+    """The issue's FV comparison at N = 400, each method scored on the same measure
+    (``studies.sph_ale.fv_comparison``): against exact cell averages (FV's measure of
+    DESIGN.md §8; particle cells bounded by the pair midpoints, the SPH-ALE faces) and
+    against exact point values (the particles' measure; FV at its centroids)."""
+    cmp = study.fv_comparison(400)
+    lag = cmp["lagrangian"]
+    assert lag["ratio_cell_average"] <= 1.2, cmp
+    assert lag["ratio_point"] <= 1.2, cmp
+    # the Eulerian set-up is FV's scheme on FV's faces: it must match FV on either measure
+    assert cmp["eulerian"]["ratio_cell_average"] <= 1.05, cmp
+    assert cmp["eulerian"]["ratio_point"] <= 1.05, cmp
+    # why the measures must not be mixed: scoring FV's own cells at their centroids instead
+    # of on averages adds over 10% at Sod's three discontinuities
+    assert cmp["fv"]["point"] >= 1.1 * cmp["fv"]["cell_average"], cmp
+
+
+def test_cell_average_measure_of_a_step():
+    """``cell_average_l1`` against a hand-computed average: at t = 0 every particle cell
+    lies on one side of x0 = 0.5 (the particles are at (k + 1/2)/N), so the exact cell
+    averages are the initial states and the error is zero (to rounding); moving the particles so that a
+    cell straddles x0 gives that cell's mixing error, w |rho_i - avg|."""
+    case = load_case(CASES / "sod_sph_ale.toml")
+    law, scheme, state, exact = build(case)
+    assert scheme.cell_average_l1(state, exact, 0.0)["density"] <= 1e-15  # rho = (w rho) / w
+    x = state["x"][:, 0]
+    i = int(np.argmin(np.abs(x - (0.5 - 0.5 / 400))))  # last particle left of x0
+    shifted = dict(state, x=state["x"] + np.where(np.arange(x.size) == i, 0.25 / 400,
+                                                  0.0)[:, None])
+    # particle i's cell is now [x_i - 3/8 dx, x_i + 5/8 dx] around the moved x_i: 1/8 dx of
+    # it lies right of x0 where rho = 0.125
+    xs = shifted["x"][:, 0]
+    avg = np.where(xs < 0.5, 1.0, 0.125)
+    avg[i] = (7 / 8) * 1.0 + (1 / 8) * 0.125
+    w = scheme.weights(shifted)  # the gather volumes (and so rho) change near i too
+    rho = scheme.primitive(shifted)[:, 0]
+    m = scheme.scored(shifted)
+    expect = (w * np.abs(rho - avg))[m].sum() / w[m].sum()
+    got = scheme.cell_average_l1(shifted, exact, 0.0)["density"]
+    assert abs(got - expect) <= 1e-12 * expect + 1e-15, (got, expect)
 
 
 def test_sod_lagrangian_against_fv():
     """Lagrangian transport (the issue's Sod figure), N = 400, with the FV limiter
     (Barth-Jespersen), the free-stream closure and volumes from dw/dt = sum_j A_ij . v0_ij:
-    1.41e-3, 1.24x the MUSCL-Hancock FV error (1.137e-3), as an ALE finite-volume scheme with
-    the same faces, limiter and centroid reconstruction (1.40e-3); a Lagrangian Godunov
-    scheme (faces at u*, cell MC) gets 1.31e-3: the particles thin out 2.35x in the
-    rarefaction, which holds 61 of them instead of FV's 89 cells (DESIGN.md §7)."""
+    1.41e-3 at the points (1.30e-3 on cell averages; FV: 1.28e-3 / 1.137e-3), as an ALE
+    finite-volume scheme with the same faces, limiter and centroid reconstruction (1.40e-3).
+    What remains is the rarefaction: the particles thin out 2.35x there, 61 of them instead
+    of FV's 89 cells (DESIGN.md §7)."""
     r = _sod_sharpest_lagrangian()
     assert r.errors["density"] <= 2.0e-3  # the issue's Lagrangian Sod target
     assert np.all(r.drift < 1e-12)

@@ -171,6 +171,27 @@ class ParticleScheme(Scheme):
         x = self.box.wrap(state["x"])[m]
         return weighted_l1(self.primitive(state)[m], exact(x, t), self.weights(state)[m], self.law.dim)
 
+    def cell_average_l1(self, state, exact, t):
+        """1D Riemann problems: L1 against the exact averages over each particle's cell
+        [m_{i-1,i}, m_{i,i+1}] (m = pair midpoints, the SPH-ALE faces; outer edges mirrored),
+
+            sum_i w_i |f_i - avg_cell_i f_exact| / sum_i w_i   over the scored particles:
+
+        the finite volumes' measure (DESIGN.md §8) applied to the particles, for comparing the
+        two on one measure (the particle measure of §8 scores rho_exact(x_i) instead)."""
+        if self.law.dim != 1 or not hasattr(exact, "riemann"):
+            raise ValueError("cell_average_l1: 1D runs with an exact Riemann solution only")
+        x = state["x"][:, 0]
+        order = np.argsort(x)
+        xs = x[order]
+        mid = 0.5 * (xs[1:] + xs[:-1])
+        edges = np.concatenate([[2.0 * xs[0] - mid[0]], mid, [2.0 * xs[-1] - mid[-1]]])
+        av = exact.riemann.cell_averages(edges, t)
+        We = np.empty((x.size, 3))
+        We[order, 0], We[order, 1], We[order, 2] = av["density"], av["velocity"], av["pressure"]
+        m = self.scored(state)
+        return weighted_l1(self.primitive(state)[m], We[m], self.weights(state)[m], 1)
+
     def provenance(self):
         return {"scheme": self.name, "kernel": self.kernel.name, "h_over_dx": repr(self.eta),
                 "smoothing": "variable" if self.variable_h else "constant"}

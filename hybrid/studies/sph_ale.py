@@ -9,7 +9,9 @@ numbers; ``main`` prints them all.
 
 Errors follow DESIGN.md §8: L1 = sum_i w_i |f_i - f_exact(x_i)| / sum_i w_i over the active
 particles in the physical bounds, observed orders from a least-squares fit of log L1
-against log N (N particles per unit length).
+against log N (N particles per unit length). The FV comparison (``fv_comparison``) scores
+both methods on each of §8's two measures, cell averages and point values, since the
+particles' and FV's measures differ by over 10% on the same fields at Sod's discontinuities.
 """
 from __future__ import annotations
 
@@ -117,6 +119,57 @@ def sod_figures(quick=False):
                                       volumes="integrated").errors["density"]
     out["fv"] = run_case(CASES / "sod_fv.toml", write=False).errors["density"]
     out["case"] = run_case(CASES / "sod_sph_ale.toml", write=False).errors["density"]
+    return out
+
+
+#: the SPH-ALE set-ups of the FV comparison: the sharpest Lagrangian one (FV's limiter,
+#: closed pair vectors, integrated volumes) and the Eulerian one (on a lattice with h = dx
+#: the pair faces are FV's faces; the case's time integration, MUSCL-Hancock at CFL 0.8)
+FV_COMPARISON = {
+    "lagrangian": ({"limiter": "barth_jespersen", "correction": "free_stream",
+                    "volumes": "integrated"}, {}),
+    "eulerian": ({"transport": "eulerian", "limiter": "barth_jespersen"},
+                 {"smoothing": "constant", "integrator": "hancock", "cfl": 0.8}),
+}
+
+
+def both_measures(result):
+    """L1(density) of a 1D Sod run on both measures of DESIGN.md §8: against the exact
+    averages over the cells ('cell_average', FV's measure; particle cells bounded by the
+    pair midpoints) and against the exact values at the points ('point', the particles'
+    measure; FV cells at their centroids)."""
+    from hybrid.initial import get_initial
+    from hybrid.schemes.base import weighted_l1
+
+    case, sch, st = result.case, result.scheme, result.state
+    exact = get_initial(case["initial"]["type"]).exact(case["initial"], sch.law)
+    if case["scheme"]["name"] == "fv":
+        W = sch.cell_primitives(st)
+        point = weighted_l1(W, exact(sch.mesh.centroids, result.time), sch.volumes, 1)
+        return {"cell_average": result.errors["density"], "point": point["density"]}
+    return {"cell_average": sch.cell_average_l1(st, exact, result.time)["density"],
+            "point": result.errors["density"]}
+
+
+def fv_comparison(N=400):
+    """Sod at N cells / N particles: FV (cases/sod_fv.toml at N cells) and the SPH-ALE
+    set-ups of ``FV_COMPARISON``, each on both measures, with the ratios to FV on the same
+    measure (the issue's 1.2x) and on the mixed measure of §8 (particles at points, FV on
+    cell averages)."""
+    fv = both_measures(run_case(CASES / "sod_fv.toml", write=False,
+                                overrides={"mesh.cells": [N]}))
+    out = {"fv": fv}
+    for name, (scheme, run) in FV_COMPARISON.items():
+        run = dict(run)
+        integ = {k: run.pop(k) for k in ("integrator", "cfl") if k in run}
+        case = _case(1, {"bounds": [[0.0, 1.0]], "count": [N], "smoothing": "variable",
+                         "h_over_dx": 1.0, **run}, SOD,
+                     {"transport": "lagrangian", **scheme}, 0.2, **integ)
+        e = both_measures(run_case(case, write=False))
+        e["ratio_cell_average"] = e["cell_average"] / fv["cell_average"]
+        e["ratio_point"] = e["point"] / fv["point"]
+        e["ratio_mixed"] = e["point"] / fv["cell_average"]
+        out[name] = e
     return out
 
 
@@ -508,6 +561,8 @@ def main(argv=None):
         return
     t0 = time.perf_counter()
     show("Sod 1D, t = 0.2, L1(density)", sod_figures(args.quick), t0)
+    t0 = time.perf_counter()
+    show("Sod 1D, N = 400: SPH-ALE against FV on both measures", fv_comparison(), t0)
     t0 = time.perf_counter()
     show("acoustic wave, one period, L1(density) and observed order", wave_figures(args.quick), t0)
     t0 = time.perf_counter()
