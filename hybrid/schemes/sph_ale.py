@@ -718,9 +718,7 @@ def cell_centroids(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected
 
 
 @njit(cache=True, inline="always")
-def _exchange(flux, x, h, w, off, idx, period, kid, B, renormalize, mu, corrected,
-              W, grad, gc, centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-              characteristic):
+def _exchange(flux, geo, rec, out):
     """The SPH-ALE exchange, fused: for every pair i < j of the symmetric CSR list,
 
         A_ij (+ |A_ij| (mu_i - mu_j) if ``corrected``), n = A/|A|, s = (v0_i + v0_j)/2 . n,
@@ -737,7 +735,13 @@ def _exchange(flux, x, h, w, off, idx, period, kid, B, renormalize, mu, correcte
     Returns the number of reconstructed sides that fell back to first order. Inlined into
     one cached kernel per flux (``EXCHANGE``): a single call site lets LLVM inline the flux,
     about twice as fast as the run-time dispatch ``hybrid.fluxes.dispatch.numerical_flux``.
+    The arguments come in three tuples (``SPHALE.rhs``): geo = (x, h, w, off, idx, period,
+    kid, B, renormalize, mu, corrected), rec = (W, grad, gc, centroid, v0, lim, order,
+    params, characteristic), out = (bounds, acc, accw, want_w).
     """
+    x, h, w, off, idx, period, kid, B, renormalize, mu, corrected = geo
+    W, grad, gc, centroid, v0, lim, order, params, characteristic = rec
+    bounds, acc, accw, want_w = out
     n, dim = x.shape
     nvar = W.shape[1]
     nt = bounds.shape[0] - 1
@@ -863,57 +867,33 @@ def centroid_terms(grad, cen, out):
 
 
 @njit(cache=True, parallel=True)
-def exchange_exact(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W, grad, gc,
-                   centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                   characteristic):
-    return _exchange(exact, x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W,
-                     grad, gc, centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic)
+def exchange_exact(geo, rec, out):
+    return _exchange(exact, geo, rec, out)
 
 
 @njit(cache=True, parallel=True)
-def exchange_hllc(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W, grad, gc,
-                  centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                  characteristic):
-    return _exchange(hllc, x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W,
-                     grad, gc, centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic)
+def exchange_hllc(geo, rec, out):
+    return _exchange(hllc, geo, rec, out)
 
 
 @njit(cache=True, parallel=True)
-def exchange_hll(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W, grad, gc,
-                 centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                 characteristic):
-    return _exchange(hll, x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W,
-                     grad, gc, centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic)
+def exchange_hll(geo, rec, out):
+    return _exchange(hll, geo, rec, out)
 
 
 @njit(cache=True, parallel=True)
-def exchange_roe(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W, grad, gc,
-                 centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                 characteristic):
-    return _exchange(roe, x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W,
-                     grad, gc, centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic)
+def exchange_roe(geo, rec, out):
+    return _exchange(roe, geo, rec, out)
 
 
 @njit(cache=True, parallel=True)
-def exchange_rusanov(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W, grad, gc,
-                     centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic):
-    return _exchange(rusanov, x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W,
-                     grad, gc, centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic)
+def exchange_rusanov(geo, rec, out):
+    return _exchange(rusanov, geo, rec, out)
 
 
 @njit(cache=True, parallel=True)
-def exchange_central(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W, grad, gc,
-                     centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic):
-    return _exchange(central, x, h, w, off, idx, period, kid, B, renormalize, mu, corrected, W,
-                     grad, gc, centroid, v0, lim, order, params, bounds, acc, accw, want_w,
-                     characteristic)
+def exchange_central(geo, rec, out):
+    return _exchange(central, geo, rec, out)
 
 
 #: the fused exchange kernel of every Euler flux of ``hybrid.fluxes.FLUXES``
@@ -1624,10 +1604,11 @@ class SPHALE(ParticleScheme):
         exchange = globals()[self._exchange_name]
         gc = self._centroid_terms(cfg, grad, nvar)
         x, h, w, _, _, period, kid = self._geom_args(cfg)
-        self.fallbacks = exchange(x, h, w, poff, pidx, period, kid, B, self.renormalize, mu,
-                                  corrected, W, grad, gc, self.centroid, v0, self.lim,
-                                  self.order, self.params, bounds, acc, accw, self.integrate_w,
-                                  self.characteristic)
+        self.fallbacks = exchange(
+            (x, h, w, poff, pidx, period, kid, B, self.renormalize, mu, corrected),
+            (W, grad, gc, self.centroid, v0, self.lim, self.order, self.params,
+             self.characteristic),
+            (bounds, acc, accw, self.integrate_w))
         dU = np.empty((self.n, nvar))
         reduce_chunks(acc, dU)
         t4 = time.perf_counter()
