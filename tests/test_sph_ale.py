@@ -229,7 +229,7 @@ def test_reused_pair_list_exact_galilean_and_rebuilt():
     """The filtered lists equal a fresh search; a uniform translation and a small rotation
     reuse the candidates, a random displacement beyond the skin rebuilds them; the gather
     volume sum comes out of the same pass."""
-    from hybrid.particles.neighbours import Box, find_neighbours
+    from hybrid.particles.neighbours import Box, ReusedPairList, find_neighbours
     from hybrid.particles.smoothing import gather_volume
 
     n = 40
@@ -239,7 +239,7 @@ def test_reused_pair_list_exact_galilean_and_rebuilt():
     box = Box.make([0.0, 0.0], [1.0, 1.0], True)
     h = np.full(x0.shape[0], 1.3 / n)
     R = 2.0 * h
-    pl = S.ReusedPairList(0.2, box)
+    pl = ReusedPairList(0.2, box)
 
     def check(x):
         nb, ksum, (uoff, uidx) = pl.get(x, R, h, 0)

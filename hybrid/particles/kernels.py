@@ -101,6 +101,44 @@ def _profile(q, dim, kid):
     return f, df
 
 
+@njit(cache=True, inline="always")
+def _kscale(h, dim, kid, extra):
+    """C_d / h^(dim + extra), so that W(r, h) = _kscale(h, d, kid, 0) f(r/h) and
+    dW/dr(r, h) = _kscale(h, d, kid, 1) f'(r/h) (f the radial profile of the kernel)."""
+    s = norm(dim, kid)
+    ih = 1.0 / h
+    for _ in range(dim + extra):
+        s *= ih
+    return s
+
+
+@njit(cache=True, inline="always")
+def _fprime(q, dim, kid):
+    """f'(q), the radial profile's derivative (``_profile``; the cubic spline written out:
+    the generic call is about a third of a gather pass)."""
+    if kid == CUBIC_SPLINE:
+        if q < 1.0:
+            return -3.0 * q + 2.25 * q * q
+        if q < 2.0:
+            t = 2.0 - q
+            return -0.75 * t * t
+        return 0.0
+    return _profile(q, dim, kid)[1]
+
+
+@njit(cache=True, inline="always")
+def _fvalue(q, dim, kid):
+    """f(q), the radial profile (``_profile``; cubic spline written out)."""
+    if kid == CUBIC_SPLINE:
+        if q < 1.0:
+            return 1.0 - 1.5 * q * q + 0.75 * q * q * q
+        if q < 2.0:
+            t = 2.0 - q
+            return 0.25 * t * t * t
+        return 0.0
+    return _profile(q, dim, kid)[0]
+
+
 @njit(cache=True)
 def theta(q, dim, kid):
     """theta(q) = C_d f(q), so that W(x, h) = theta(|x|/h) / h^d (seed §2.1)."""

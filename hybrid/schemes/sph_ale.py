@@ -74,7 +74,10 @@ pass gives B_i and the renormalized gradients (``local_gradients``), one the cel
 centroids (``cell_centroids``), and one fused parallel pass over the pairs i < j computes
 A_ij, the interface states, the flux and scatters it into per-thread accumulators
 (``exchange_<flux>``: one cached kernel per flux so that the flux is inlined). The pair
-loops work on scalars (``_disp``, ``_area``) with the kernel constants hoisted per row.
+loops work on scalars (``_area`` here; ``pair_offset`` of ``hybrid.particles.neighbours``,
+``_kscale`` and ``_fprime`` of ``hybrid.particles.kernels``) with the kernel constants
+hoisted per row. ``ReusedPairList`` lives in ``hybrid.particles.neighbours``, next to
+``VerletList``.
 ``SPHALE.reference_rhs`` computes the same rates through ``PairSet`` arrays and
 ``hybrid.pairs.accumulate_pair_fluxes`` (tests compare the two).
 
@@ -83,7 +86,6 @@ move, and book what they receive in ``outflow``.
 """
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
@@ -96,8 +98,8 @@ from hybrid.fluxes import FLUXES, central, exact, hll, hllc, roe, rusanov
 from hybrid.fluxes.reconstruction import phi_van_leer
 from hybrid.io.case import Param, one_of
 from hybrid.pairs import PairSet
-from hybrid.particles.kernels import _profile, dw, norm as kernel_norm, support_factor
-from hybrid.particles.neighbours import Neighbours, find_neighbours
+from hybrid.particles.kernels import _fprime, _kscale, dw, support_factor
+from hybrid.particles.neighbours import ReusedPairList, pair_offset
 from hybrid.particles.operators import ParticleOperators
 from hybrid.physics.euler import primitive_time_derivative
 from hybrid.schemes.particle_base import Geometry, ParticleScheme
@@ -116,44 +118,6 @@ LIMITERS = tuple(PAIR_LIMITERS) + PARTICLE_LIMITERS
 
 # ---------------------------------------------------------------------------------------
 # numba kernels (per pair, parallel; scatters are serial and race-free)
-
-
-@njit(cache=True, inline="always")
-def _kscale(h, dim, kid, extra):
-    """C_d / h^(dim + extra), so that W(r, h) = _kscale(h, d, kid, 0) f(r/h) and
-    dW/dr(r, h) = _kscale(h, d, kid, 1) f'(r/h) (f the radial profile of the kernel)."""
-    s = kernel_norm(dim, kid)
-    ih = 1.0 / h
-    for _ in range(dim + extra):
-        s *= ih
-    return s
-
-
-@njit(cache=True, inline="always")
-def _fprime(q, dim, kid):
-    """f'(q), the radial profile's derivative of ``hybrid.particles.kernels`` (the cubic
-    spline written out: the generic call is about a third of a gather pass)."""
-    if kid == 0:
-        if q < 1.0:
-            return -3.0 * q + 2.25 * q * q
-        if q < 2.0:
-            t = 2.0 - q
-            return -0.75 * t * t
-        return 0.0
-    return _profile(q, dim, kid)[1]
-
-
-@njit(cache=True, inline="always")
-def _fvalue(q, dim, kid):
-    """f(q), the radial profile of ``hybrid.particles.kernels`` (cubic spline written out)."""
-    if kid == 0:
-        if q < 1.0:
-            return 1.0 - 1.5 * q * q + 0.75 * q * q * q
-        if q < 2.0:
-            t = 2.0 - q
-            return 0.25 * t * t * t
-        return 0.0
-    return _profile(q, dim, kid)[0]
 
 
 @njit(cache=True, parallel=True)
@@ -389,47 +353,6 @@ def relative_signal_speed(W, v0, off, idx, params):
     return out
 
 
-@njit(cache=True, inline="always")
-def _displacement(x, i, j, period, d):
-    """d <- x_i - x_j (minimum image, as ``neighbours.min_image``); returns |d|."""
-    r2 = 0.0
-    for a in range(x.shape[1]):
-        da = x[i, a] - x[j, a]
-        L = period[a]
-        if L > 0.0:
-            da -= L * np.floor(da / L + 0.5)
-        d[a] = da
-        r2 += da * da
-    return np.sqrt(r2)
-
-
-@njit(cache=True, inline="always")
-def _disp(x, i, j, period):
-    """(d0, d1, d2, r): d = x_i - x_j (minimum image, as ``_displacement``) padded with
-    zeros to 3 components, r = |d|; scalars, so that the pair loops keep them in registers."""
-    dim = x.shape[1]
-    d0 = x[i, 0] - x[j, 0]
-    L = period[0]
-    if L > 0.0:
-        d0 -= L * np.floor(d0 / L + 0.5)
-    r2 = d0 * d0
-    d1 = 0.0
-    d2 = 0.0
-    if dim > 1:
-        d1 = x[i, 1] - x[j, 1]
-        L = period[1]
-        if L > 0.0:
-            d1 -= L * np.floor(d1 / L + 0.5)
-        r2 += d1 * d1
-    if dim > 2:
-        d2 = x[i, 2] - x[j, 2]
-        L = period[2]
-        if L > 0.0:
-            d2 -= L * np.floor(d2 / L + 0.5)
-        r2 += d2 * d2
-    return d0, d1, d2, np.sqrt(r2)
-
-
 def thread_chunks(offsets, nchunks):
     """Row bounds (nchunks+1,) splitting a CSR list into chunks of about equal entries."""
     n = offsets.shape[0] - 1
@@ -475,7 +398,8 @@ def local_gradients(x, h, w, off, idx, period, kid, W, want_B, want_grad, det_mi
                 hi[v] = Wi[v]
             for e in range(off[i], off[i + 1]):
                 j = idx[e]
-                d0, d1, d2, r = _disp(x, i, j, period)
+                d0, d1, d2, r2 = pair_offset(x, i, j, period)
+                r = np.sqrt(r2)
                 if r <= 0.0:
                     continue
                 c = w[j] * sci * _fprime(r * ihi, dim, kid) / r  # a_ij = (c / w_j) d
@@ -587,7 +511,7 @@ def limit_barth_jespersen(x, h, off, idx, period, kid, W, cen, centroid, grad):
             hi[v] = W[i, v]
         for e in range(off[i], off[i + 1]):
             j = idx[e]
-            r = _displacement(x, i, j, period, d)
+            r = np.sqrt(pair_offset(x, i, j, period)[3])
             if not _overlap(r, h[i], h[j], kid):
                 continue
             for v in range(nvar):
@@ -599,7 +523,8 @@ def limit_barth_jespersen(x, h, off, idx, period, kid, W, cen, centroid, grad):
             alpha = 1.0
             for e in range(off[i], off[i + 1]):
                 j = idx[e]
-                r = _displacement(x, i, j, period, d)
+                d[0], d[1], d[2], r2 = pair_offset(x, i, j, period)
+                r = np.sqrt(r2)
                 if not _overlap(r, h[i], h[j], kid):
                     continue
                 den = 0.0
@@ -660,7 +585,8 @@ def pair_vector_sums(x, h, w, off, idx, period, kid, B, renormalize, out):
         s2 = 0.0
         for e in range(off[i], off[i + 1]):
             j = idx[e]
-            d0, d1, d2, r = _disp(x, i, j, period)
+            d0, d1, d2, r2 = pair_offset(x, i, j, period)
+            r = np.sqrt(r2)
             A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r, ihi, sci)
             s0 += A0
             s1 += A1
@@ -693,7 +619,8 @@ def cell_centroids(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected
         vol = 0.0
         for e in range(off[i], off[i + 1]):
             j = idx[e]
-            d0, d1, d2, r = _disp(x, i, j, period)
+            d0, d1, d2, r2 = pair_offset(x, i, j, period)
+            r = np.sqrt(r2)
             A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r, ihi, sci)
             if corrected:
                 ar = np.sqrt(A0 * A0 + A1 * A1 + A2 * A2)
@@ -770,7 +697,8 @@ def _exchange(flux, geo, rec, out):
                 j = idx[e]
                 if j <= i:
                     continue
-                d0, d1, d2, r = _disp(x, i, j, period)
+                d0, d1, d2, r2 = pair_offset(x, i, j, period)
+                r = np.sqrt(r2)
                 A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r,
                                    ihi, sci)
                 if corrected:
@@ -1017,253 +945,6 @@ def close_pair_vectors(pi, pj, A, r, fixed, mu0=None, rtol=1e-13, maxiter=5000):
     closed = np.zeros((n, dim))
     scatter_antisymmetric(pi, pj, A, closed)
     return mu, it, float(np.abs(closed[free]).max(initial=0.0))
-
-
-# ---------------------------------------------------------------------------------------
-# neighbour lists of moving particles: Verlet candidates reused under a local criterion
-
-
-@njit(cache=True)
-def _cell_ids(x0, lo, cs, m, periodic, out):
-    """out[k] = flat index of the cell (side cs[a], m[a] cells per axis, from lo) holding x0_k
-    (periodic axes wrapped, others clipped)."""
-    n, dim = x0.shape
-    for k in range(n):
-        c = 0
-        stride = 1
-        for a in range(dim):
-            u = (x0[k, a] - lo[a]) / cs[a]
-            if periodic[a]:
-                u -= m[a] * np.floor(u / m[a])
-            q = min(max(int(np.floor(u)), 0), m[a] - 1)
-            c += q * stride
-            stride *= m[a]
-        out[k] = c
-
-
-@njit(cache=True)
-def _reuse_bounds(x, x0, cells, m, periodic):
-    """(local, global) bounds of the relative displacements |d_i - d_j|, d = x - x0: for
-    the pairs whose build positions x0 lie in adjacent (or the same) cells of the grid
-    ``cells`` (flat ids, m cells per axis; periodic axes wrap), the largest diagonal of the
-    union of two adjacent cells' displacement bounding boxes; for all pairs, the diagonal
-    of the bounding box of all displacements."""
-    n, dim = x.shape
-    ncell = 1
-    for a in range(dim):
-        ncell *= m[a]
-    bmin = np.full((ncell, dim), np.inf)
-    bmax = np.full((ncell, dim), -np.inf)
-    gmin = np.full(dim, np.inf)
-    gmax = np.full(dim, -np.inf)
-    for k in range(n):
-        c = cells[k]
-        for a in range(dim):
-            d = x[k, a] - x0[k, a]
-            bmin[c, a] = min(bmin[c, a], d)
-            bmax[c, a] = max(bmax[c, a], d)
-            gmin[a] = min(gmin[a], d)
-            gmax[a] = max(gmax[a], d)
-    g2 = 0.0
-    for a in range(dim):
-        if gmax[a] >= gmin[a]:
-            g2 += (gmax[a] - gmin[a]) ** 2
-    loc2 = 0.0
-    q = np.zeros(3, dtype=np.int64)
-    nbr = np.zeros(3, dtype=np.int64)
-    for c in range(ncell):
-        if not bmax[c, 0] >= bmin[c, 0]:
-            continue  # empty cell
-        r = c
-        for a in range(dim):
-            q[a] = r % m[a]
-            r //= m[a]
-        for o in range(3 ** dim):
-            oo = o
-            ok = True
-            cn = 0
-            stride = 1
-            for a in range(dim):
-                nbr[a] = q[a] + oo % 3 - 1
-                oo //= 3
-                if periodic[a]:
-                    nbr[a] = nbr[a] % m[a]
-                elif nbr[a] < 0 or nbr[a] >= m[a]:
-                    ok = False
-                cn += nbr[a] * stride
-                stride *= m[a]
-            if not ok or cn < c or not bmax[cn, 0] >= bmin[cn, 0]:
-                continue
-            u2 = 0.0
-            for a in range(dim):
-                u2 += (max(bmax[c, a], bmax[cn, a]) - min(bmin[c, a], bmin[cn, a])) ** 2
-            loc2 = max(loc2, u2)
-    return np.sqrt(loc2), np.sqrt(g2)
-
-
-@njit(cache=True, parallel=True)
-def _filter_kernel_sum(x, R, h, coff, cidx, period, kid, keep, counts, ucounts, ksum):
-    """Pass 1 of the filter: keep[e] = |x_i - x_j| < max(R_i, R_j) for the candidates e of
-    i, counts[i] = the kept number (ucounts[i]: those with j > i), and ksum[i] =
-    sum_j W(x_i - x_j, h_i) over i itself and its kept neighbours (the gather-volume sum,
-    in the same pass)."""
-    n, dim = x.shape
-    for i in prange(n):
-        cnt = 0
-        ucnt = 0
-        ihi = 1.0 / h[i]
-        sw = _kscale(h[i], dim, kid, 0)
-        s = sw * _fvalue(0.0, dim, kid)
-        Ri = R[i]
-        for e in range(coff[i], coff[i + 1]):
-            j = cidx[e]
-            d0, d1, d2, r = _disp(x, i, j, period)
-            Rij = max(Ri, R[j])
-            if r < Rij:
-                keep[e] = True
-                cnt += 1
-                if j > i:
-                    ucnt += 1
-                s += sw * _fvalue(r * ihi, dim, kid)
-            else:
-                keep[e] = False
-        counts[i] = cnt
-        ucounts[i] = ucnt
-        ksum[i] = s
-
-
-@njit(cache=True, parallel=True)
-def _compact(coff, cidx, keep, offsets, index, uoffsets, uindex):
-    """Pass 2 of the filter: the kept candidates of every row, in order, into (offsets,
-    index), and those with j > i into (uoffsets, uindex) (the pairs, once each)."""
-    for i in prange(coff.shape[0] - 1):
-        pos = offsets[i]
-        upos = uoffsets[i]
-        for e in range(coff[i], coff[i + 1]):
-            if keep[e]:
-                j = cidx[e]
-                index[pos] = j
-                pos += 1
-                if j > i:
-                    uindex[upos] = j
-                    upos += 1
-
-
-class ReusedPairList:
-    """Symmetric neighbour lists of moving particles with constant radii R (and gather
-    volumes in the same pass), filtered from Verlet candidates built at x0 with radius
-    R0 = (1 + skin) R and reused while a local criterion proves them complete.
-
-    Only relative displacements change distances: with d = x - x0, a pair missing from the
-    candidates (|x0_i - x0_j| >= R0) can be within R now only if |d_i - d_j| > R0 - R. On a
-    grid of cells of side L >= R0 over the build positions, |d_i - d_j| is bounded by the
-    diagonal of the union of the displacement bounding boxes of the two cells of i and j
-    when these are adjacent, and by the diagonal of the global box otherwise, where
-    |x0_i - x0_j| >= L, so that the pair needs |d_i - d_j| > L - R. The candidates are
-    complete when, on one of a few grids (L = R0 2^k),
-
-        local < R0 - R   and   (global < L - R  or every pair of cells is adjacent).
-
-    Unlike the usual test 2 max_k |d_k| < R0 - R (``hybrid.particles.neighbours.
-    VerletList``), this is Galilean invariant (a uniform flow never forces a rebuild) and
-    local (a vortex or a shear only costs what the velocity varies over 2 L).
-    """
-
-    LEVELS = 5
-
-    def __init__(self, skin, box):
-        self.skin = float(skin)
-        self.box = box
-        self.n_builds = 0
-        self.n_reuses = 0
-        self._cand = None
-        self._level = 0
-        self._pool = {}
-
-    def _build(self, x, R):
-        R0 = (1.0 + self.skin) * R
-        self._cand = find_neighbours(x, R0, self.box, "symmetric")
-        self._x0 = x.copy()
-        self._R = R.copy()
-        self._slack = float(np.min(R0 - R))
-        dim = x.shape[1]
-        per = np.zeros(dim, dtype=np.bool_)
-        lo = x.min(axis=0)
-        ext = x.max(axis=0) - lo
-        if self.box is not None:
-            per[:] = self.box.periodic
-            lo = np.where(per, self.box.lo, lo)
-            ext = np.where(per, self.box.length, ext)
-        self._grids = []
-        L0 = float(R0.max())
-        for k in range(self.LEVELS):
-            L = L0 * 2.0 ** k
-            m = np.maximum(1, (ext / L).astype(np.int64))
-            m = np.where(per, m, np.floor(ext / L).astype(np.int64) + 1)
-            cs = np.where(per, ext / np.maximum(m, 1), L)
-            cs = np.where(cs > 0.0, cs, 1.0)
-            separated = bool(np.any(np.where(per, m >= 4, m >= 3)))
-            cells = np.empty(x.shape[0], dtype=np.int64)
-            _cell_ids(x, lo, cs, m, per, cells)
-            self._grids.append((float(np.min(cs[m > 1])) if np.any(m > 1) else np.inf,
-                                m, per, cells, separated))
-            if not separated:
-                break
-        self.n_builds += 1
-
-    def complete(self, x, R) -> bool:
-        """Whether the stored candidates contain every pair within R at positions x."""
-        if self._cand is None or self._x0.shape != x.shape or np.any(R > self._R):
-            return False
-        Rmax = float(R.max())
-        k0 = min(self._level, len(self._grids) - 1)
-        for k in [k0] + [k for k in range(len(self._grids)) if k != k0]:
-            L, m, per, cells, separated = self._grids[k]
-            loc, glob = _reuse_bounds(x, self._x0, cells, m, per)
-            if loc < self._slack and (not separated or glob < L - Rmax):
-                self._level = k
-                return True
-        return False
-
-    def _buffer(self, key, size, dtype):
-        """A (size,) array, a view of a pooled buffer that nothing else references any more
-        (its reference count says so), else of a new one: lists of ~10^7 entries are above
-        malloc's mmap threshold, and fresh pages cost a fault each (a third of the filter)."""
-        pool = self._pool.setdefault(key, [])
-        for k in range(len(pool)):
-            if sys.getrefcount(pool[k]) == 2 and pool[k].shape[0] >= size:  # pool + argument
-                return pool[k][:size]
-        buf = np.empty(int(1.05 * size) + 16, dtype=dtype)
-        if len(pool) < 4:
-            pool.append(buf)
-        return buf[:size]
-
-    def get(self, x, R, h, kid):
-        """(Neighbours within R at x, sum_j W(x_i - x_j, h_i) with j = i included, the
-        upper list (offsets, index) of the pairs j > i)."""
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        if self.complete(x, R):
-            self.n_reuses += 1
-        else:
-            self._build(x, R)
-        cand = self._cand
-        n = x.shape[0]
-        keep = self._buffer("keep", cand.index.shape[0], np.bool_)
-        counts = np.empty(n, dtype=np.int64)
-        ucounts = np.empty(n, dtype=np.int64)
-        ksum = np.empty(n)
-        period = np.ascontiguousarray(cand.period, dtype=np.float64)
-        _filter_kernel_sum(x, R, h, cand.offsets, cand.index, period, kid, keep, counts,
-                           ucounts, ksum)
-        offsets = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(counts, out=offsets[1:])
-        uoffsets = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(ucounts, out=uoffsets[1:])
-        index = self._buffer("index", int(offsets[-1]), np.int64)
-        uindex = self._buffer("upper", int(uoffsets[-1]), np.int64)
-        _compact(cand.offsets, cand.index, keep, offsets, index, uoffsets, uindex)
-        nb = Neighbours(offsets, index, "symmetric", cand.period, cand.box)
-        return nb, ksum, (uoffsets, uindex)
 
 
 class Configuration:

@@ -52,7 +52,8 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.io.case import NUMBER, Param, nonnegative, positive
 from hybrid.particles.kernels import support_factor, theta, w as kernel_w
-from hybrid.particles.neighbours import Box, _max_displacement, filter_neighbours, find_neighbours
+from hybrid.particles.neighbours import (Box, _max_displacement, filter_neighbours,
+                                        find_neighbours, pair_offset)
 from hybrid.particles.operators import ParticleOperators, _gfac
 from hybrid.particles.smoothing import _solve_h, gather_volume
 from hybrid.physics.euler import cons_to_prim_array
@@ -67,36 +68,6 @@ VISCOSITY_PARAMS = {
 
 # ---------------------------------------------------------------------------------------
 # numba kernels: gather loops over i (each pair seen from both ends), race-free in parallel
-
-
-@njit(cache=True, inline="always")
-def _mi(d, L):
-    """Minimum image for |d| < 3L/2: bitwise equal to ``min_image`` (d - L floor(d/L + 1/2))
-    there, without the division."""
-    if L > 0.0:
-        h = 0.5 * L
-        if d >= h:
-            return d - L
-        if d < -h:
-            return d + L
-    return d
-
-
-@njit(cache=True, inline="always")
-def pair_offset(x, i, j, period):
-    """(d_0, d_1, d_2, r^2), d = x_i - x_j (minimum image), padded with zeros."""
-    dim = x.shape[1]
-    d0 = _mi(x[i, 0] - x[j, 0], period[0])
-    d1 = 0.0
-    d2 = 0.0
-    r2 = d0 * d0
-    if dim > 1:
-        d1 = _mi(x[i, 1] - x[j, 1], period[1])
-        r2 += d1 * d1
-    if dim > 2:
-        d2 = _mi(x[i, 2] - x[j, 2], period[2])
-        r2 += d2 * d2
-    return d0, d1, d2, r2
 
 
 @njit(cache=True, parallel=True)

@@ -79,6 +79,7 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.io.case import NUMBER, Param, one_of
 from hybrid.particles.kernels import _profile, norm, support_factor, theta, w as kernel_w
+from hybrid.particles.neighbours import pair_offset
 from hybrid.particles.operators import _Ba, _gfac, _invert
 from hybrid.physics.euler import cons_to_prim_array
 from hybrid.schemes.particle_base import Geometry
@@ -87,7 +88,6 @@ from hybrid.schemes.sph_classical import (
     Derived,
     LagrangianSPH,
     monaghan_pi,
-    pair_offset,
     require_constant_h,
     summation_density,
 )
