@@ -54,7 +54,7 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.pairs import PairSet
 from hybrid.particles.kernels import dw, get_kernel, w as kernel_w
-from hybrid.particles.neighbours import Neighbours, min_image
+from hybrid.particles.neighbours import Neighbours, min_image, pair_offset
 
 
 # ---------------------------------------------------------------------------------------
@@ -63,18 +63,8 @@ from hybrid.particles.neighbours import Neighbours, min_image
 
 @njit(cache=True, inline="always")
 def _disp(x, i, j, period):
-    """(d_0, d_1, d_2, r) with d = x_i - x_j (minimum image), padded with zeros."""
-    dim = x.shape[1]
-    d0 = min_image(x[i, 0] - x[j, 0], period[0])
-    d1 = 0.0
-    d2 = 0.0
-    r2 = d0 * d0
-    if dim > 1:
-        d1 = min_image(x[i, 1] - x[j, 1], period[1])
-        r2 += d1 * d1
-    if dim > 2:
-        d2 = min_image(x[i, 2] - x[j, 2], period[2])
-        r2 += d2 * d2
+    """(d_0, d_1, d_2, r) with d = x_i - x_j (minimum image, ``neighbours.pair_offset``)."""
+    d0, d1, d2, r2 = pair_offset(x, i, j, period)
     return d0, d1, d2, np.sqrt(r2)
 
 
