@@ -4,6 +4,7 @@ numbers; ``main`` prints them all.
     python -m hybrid.studies.sph_ale            # every figure (Sedov, Gresho, KH: minutes)
     python -m hybrid.studies.sph_ale --quick    # the fast set the default tests assert
     python -m hybrid.studies.sph_ale --kh-png kh.png   # also draw the KH growth curve
+    python -m hybrid.studies.sph_ale --quick --sod-png notebooks/figures/sod_fv_sph_ale.png
     python -m hybrid.studies.sph_ale --kh --kh-png notebooks/figures/kh_growth.png
                                                 # only KH, against McNally et al.'s reference
 
@@ -151,26 +152,77 @@ def both_measures(result):
             "point": result.errors["density"]}
 
 
-def fv_comparison(N=400):
-    """Sod at N cells / N particles: FV (cases/sod_fv.toml at N cells) and the SPH-ALE
-    set-ups of ``FV_COMPARISON``, each on both measures, with the ratios to FV on the same
-    measure (the issue's 1.2x) and on the mixed measure of §8 (particles at points, FV on
-    cell averages)."""
-    fv = both_measures(run_case(CASES / "sod_fv.toml", write=False,
-                                overrides={"mesh.cells": [N]}))
-    out = {"fv": fv}
+def fv_comparison_runs(N=400):
+    """The runs of ``fv_comparison``: name -> Result (FV first)."""
+    runs = {"fv": run_case(CASES / "sod_fv.toml", write=False, overrides={"mesh.cells": [N]})}
     for name, (scheme, run) in FV_COMPARISON.items():
         run = dict(run)
         integ = {k: run.pop(k) for k in ("integrator", "cfl") if k in run}
         case = _case(1, {"bounds": [[0.0, 1.0]], "count": [N], "smoothing": "variable",
                          "h_over_dx": 1.0, **run}, SOD,
                      {"transport": "lagrangian", **scheme}, 0.2, **integ)
-        e = both_measures(run_case(case, write=False))
+        runs[name] = run_case(case, write=False)
+    return runs
+
+
+def fv_comparison(N=400, runs=None):
+    """Sod at N cells / N particles: FV (cases/sod_fv.toml at N cells) and the SPH-ALE
+    set-ups of ``FV_COMPARISON``, each on both measures, with the ratios to FV on the same
+    measure (the issue's 1.2x) and on the mixed measure of §8 (particles at points, FV on
+    cell averages)."""
+    runs = fv_comparison_runs(N) if runs is None else runs
+    fv = both_measures(runs["fv"])
+    out = {"fv": fv}
+    for name in FV_COMPARISON:
+        e = both_measures(runs[name])
         e["ratio_cell_average"] = e["cell_average"] / fv["cell_average"]
         e["ratio_point"] = e["point"] / fv["point"]
         e["ratio_mixed"] = e["point"] / fv["cell_average"]
         out[name] = e
     return out
+
+
+def plot_fv_comparison(runs, path):
+    """Density of the ``fv_comparison_runs`` against the exact solution (top) and the
+    error |rho - rho_exact(x)| of each (bottom, log), side by side on one x axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from hybrid.initial import get_initial
+
+    fv = runs["fv"]
+    exact = get_initial("riemann").exact(fv.case["initial"], fv.scheme.law)
+    xe = np.linspace(0.0, 1.0, 2001)
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.5), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 2]})
+    axes[0].plot(xe, exact(xe[:, None], fv.time)[:, 0], "k-", lw=1.2, label="exact")
+    cmp = fv_comparison(runs=runs)
+    styles = {"fv": ("s", "FV, MUSCL-Hancock, Barth-Jespersen"),
+              "lagrangian": ("o", "SPH-ALE Lagrangian"),
+              "eulerian": ("^", "SPH-ALE Eulerian")}
+    for name, r in runs.items():
+        x = np.asarray(r.coords)[:, 0]
+        rho = np.asarray(r.fields["density"])
+        keep = (x >= 0.0) & (x <= 1.0)
+        o = np.argsort(x[keep])
+        x, rho = x[keep][o], rho[keep][o]
+        e = cmp[name]
+        marker, label = styles[name]
+        label += f": L1 {e['cell_average']:.3g} (cell av.), {e['point']:.3g} (points)"
+        axes[0].plot(x, rho, marker, ms=2.5, mfc="none", label=label)
+        axes[1].semilogy(x, np.abs(rho - exact(x[:, None], r.time)[:, 0]) + 1e-12, marker, ms=2,
+                         mfc="none")
+    axes[0].set_ylabel("density")
+    axes[0].set_title(f"Sod, t = {fv.time:g}, N = {len(runs['fv'].fields['density'])}")
+    axes[0].legend(fontsize=7, loc="lower left")
+    axes[1].set_ylabel("|rho - rho_exact(x)|")
+    axes[1].set_ylim(1e-6, 1.0)
+    axes[1].set_xlabel("x")
+    axes[1].grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 # --------------------------------------------------------------------------- acoustic wave
@@ -536,6 +588,8 @@ def main(argv=None):
     ap.add_argument("--kh-every", type=float, default=0.05,
                     help="KH sampling interval of M(t) (default: 0.05)")
     ap.add_argument("--kh-png", default="", help="draw the KH growth curves into this PNG")
+    ap.add_argument("--sod-png", default="",
+                    help="draw the Sod FV / SPH-ALE comparison (N = 400) into this PNG")
     args = ap.parse_args(argv)
 
     def show(title, res, t0):
@@ -562,7 +616,11 @@ def main(argv=None):
     t0 = time.perf_counter()
     show("Sod 1D, t = 0.2, L1(density)", sod_figures(args.quick), t0)
     t0 = time.perf_counter()
-    show("Sod 1D, N = 400: SPH-ALE against FV on both measures", fv_comparison(), t0)
+    runs = fv_comparison_runs(400)
+    show("Sod 1D, N = 400: SPH-ALE against FV on both measures", fv_comparison(runs=runs), t0)
+    if args.sod_png:
+        plot_fv_comparison(runs, args.sod_png)
+        print(f"   figure: {args.sod_png}")
     t0 = time.perf_counter()
     show("acoustic wave, one period, L1(density) and observed order", wave_figures(args.quick), t0)
     t0 = time.perf_counter()
