@@ -173,7 +173,8 @@ class ParticleScheme(Scheme):
 
     def cell_average_l1(self, state, exact, t):
         """1D Riemann problems: L1 against the exact averages over each particle's cell
-        [m_{i-1,i}, m_{i,i+1}] (m = pair midpoints, the SPH-ALE faces; outer edges mirrored),
+        [m_{i-1,i}, m_{i,i+1}] (m = midpoints with the nearest neighbours, the nearest
+        SPH-ALE pair faces; outer edges mirrored),
 
             sum_i w_i |f_i - avg_cell_i f_exact| / sum_i w_i   over the scored particles:
 
