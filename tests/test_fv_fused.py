@@ -52,3 +52,11 @@ def test_fused_rates_with_every_flux_and_open_boundaries(flux):
     # the open boundaries carry a net flux: compare it, not zero against zero
     assert np.abs(b["outflow"]).max() > 1e-3
     assert np.allclose(a["outflow"], b["outflow"], rtol=1e-12, atol=0.0)
+
+
+def test_face_flux_kernels_follow_the_registry():
+    """``fv_fused.FACE_FLUXES[k]`` is the kernel of flux k of ``dispatch.FLUX_ORDER``."""
+    from hybrid.fluxes.dispatch import FLUX_ORDER
+    from hybrid.schemes.fv_fused import FACE_FLUXES
+
+    assert [f.__name__ for f in FACE_FLUXES] == ["face_fluxes_" + n for n in FLUX_ORDER]

@@ -235,9 +235,9 @@ class FiniteVolume(Scheme):
             Wp = W
         g = self.geometry
         F = np.empty((g.fi.shape[0] + g.bcell.shape[0], nvar))
-        fv_fused.face_fluxes(self.flux_kind, g.fi, g.fj, g.n, g.area, g.rL, g.rR, g.bcell,
-                             g.bA, g.bn, g.barea, g.rB, self.btype, self.W_inflow, Wp, G,
-                             self.positive, self.params, _chunks(F.shape[0], 16), F)
+        fv_fused.face_fluxes(self.flux_kind, (g.fi, g.fj, g.n, g.area, g.rL, g.rR),
+                             (g.bcell, g.bA, g.bn, g.barea, g.rB, self.btype, self.W_inflow),
+                             (Wp, G, self.positive, self.params, _chunks(F.shape[0], 16)), F)
         dU = np.empty_like(W)
         fv_fused.gather_face_fluxes(g.offsets, g.face, g.sign, F, dU)
         return {"wU": dU, "outflow": F[g.fi.shape[0]:].sum(axis=0)}

@@ -21,7 +21,13 @@ import numpy as np
 from numba import njit, prange
 
 from hybrid.boundary.fv import ghost_state_row
-from hybrid.fluxes.dispatch import numerical_flux
+from hybrid.fluxes.central import central
+from hybrid.fluxes.exact import exact
+from hybrid.fluxes.hll import hll
+from hybrid.fluxes.hllc import hllc
+from hybrid.fluxes.roe import roe
+from hybrid.fluxes.rusanov import rusanov
+from hybrid.fluxes.scalar import advection_upwind, burgers_godunov
 from hybrid.fluxes.reconstruction import bounds_alpha_cell, ls_gradient_cell, ratio_alpha_cell
 from hybrid.physics.euler import primitive_time_derivative_row
 
@@ -115,11 +121,16 @@ def _face_side(Wp, G, c, r, f, positive, out):
             return
 
 
-@njit(cache=True, parallel=True)
-def face_fluxes(kind, fi, fj, n, area, rL, rR, bcell, bA, bn, barea, rB, btype, W_inflow,
-                Wp, G, positive, params, nchunk, F):
-    """F[f] <- |A_f| g(n_f, W_L, W_R; 0) on interior faces, F[nf + b] <- the flux of
-    boundary face b against the ghost of its reconstructed inside state."""
+@njit(cache=True, inline="always")
+def _face_fluxes(flux, faces, boundary, states, F):
+    """F[f] <- |A_f| flux(n_f, W_L, W_R; 0) on interior faces, F[nf + b] <- the flux of
+    boundary face b against the ghost of its reconstructed inside state. Arguments in
+    tuples: faces = (fi, fj, n, area, rL, rR), boundary = (bcell, bA, bn, barea, rB, btype,
+    W_inflow), states = (Wp, G, positive, params, nchunk). Inlined into one cached kernel
+    per flux (``FACE_FLUXES``), so that a run compiles only the flux it uses."""
+    fi, fj, n, area, rL, rR = faces
+    bcell, bA, bn, barea, rB, btype, W_inflow = boundary
+    Wp, G, positive, params, nchunk = states
     nf = fi.shape[0]
     nb = bcell.shape[0]
     nvar = Wp.shape[1]
@@ -147,9 +158,60 @@ def face_fluxes(kind, fi, fj, n, area, rL, rR, bcell, bA, bn, barea, rB, btype, 
                 for q in range(nk.shape[0]):
                     nk[q] = bn[b, q]
                 a = barea[b]
-            numerical_flux(kind, nk, WL, WR[0], 0.0, params, Fk)
+            flux(nk, WL, WR[0], 0.0, params, Fk)
             for v in range(nvar):
                 F[k, v] = a * Fk[v]
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_exact(faces, boundary, states, F):
+    _face_fluxes(exact, faces, boundary, states, F)
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_hllc(faces, boundary, states, F):
+    _face_fluxes(hllc, faces, boundary, states, F)
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_hll(faces, boundary, states, F):
+    _face_fluxes(hll, faces, boundary, states, F)
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_roe(faces, boundary, states, F):
+    _face_fluxes(roe, faces, boundary, states, F)
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_rusanov(faces, boundary, states, F):
+    _face_fluxes(rusanov, faces, boundary, states, F)
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_central(faces, boundary, states, F):
+    _face_fluxes(central, faces, boundary, states, F)
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_advection_upwind(faces, boundary, states, F):
+    _face_fluxes(advection_upwind, faces, boundary, states, F)
+
+
+@njit(cache=True, parallel=True)
+def face_fluxes_burgers_godunov(faces, boundary, states, F):
+    _face_fluxes(burgers_godunov, faces, boundary, states, F)
+
+
+#: the face-flux kernel of every registered flux, in ``hybrid.fluxes.dispatch.FLUX_ORDER``
+FACE_FLUXES = (face_fluxes_exact, face_fluxes_hllc, face_fluxes_hll, face_fluxes_roe,
+               face_fluxes_rusanov, face_fluxes_central, face_fluxes_advection_upwind,
+               face_fluxes_burgers_godunov)
+
+
+def face_fluxes(kind, faces, boundary, states, F):
+    """The face fluxes with the registered flux of index ``kind`` (see ``_face_fluxes``)."""
+    FACE_FLUXES[kind](faces, boundary, states, F)
 
 
 @njit(cache=True, parallel=True)
