@@ -157,6 +157,29 @@ def test_verlet_list_reuse_and_rebuild():
     np.testing.assert_array_equal(as_matrix(nb, n), brute_force(x2, R, box.period, "gather")[0])
 
 
+def test_verlet_list_kept_under_uniform_drift():
+    """A uniform translation moves no particle relative to another: the list built before
+    it stays exact (``displacement_spread`` bounds |d_i - d_j|, not 2 max |d|), while a
+    drift that also shears by the margin rebuilds."""
+    rng = np.random.default_rng(5)
+    n, dim = 300, 2
+    box = Box.make(np.zeros(dim), np.ones(dim), [True, True])
+    x = rng.random((n, dim))
+    R = np.full(n, 0.06)
+    vl = VerletList(skin=0.2, box=box, mode="symmetric")
+    vl.update(x, R)
+    margin = 0.2 * 0.06
+    for k in range(1, 4):
+        xs = x + k * 2.0 * margin * np.array([1.0, 0.6])  # well past 2 max |d| < margin
+        nb = vl.update(xs, R)
+        assert not vl.rebuilt
+        np.testing.assert_array_equal(as_matrix(nb, n), brute_force(xs, R, box.period, "symmetric")[0])
+    sheared = x + np.outer(x[:, 1], [1.2 * margin, 0.0])  # relative displacements up to 1.2 margin
+    nb = vl.update(sheared, R)
+    assert vl.rebuilt and vl.n_builds == 2
+    np.testing.assert_array_equal(as_matrix(nb, n), brute_force(sheared, R, box.period, "symmetric")[0])
+
+
 def test_errors():
     x = np.random.default_rng(0).random((10, 2))
     box = Box.make([0, 0], [1, 1], True)

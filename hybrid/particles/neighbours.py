@@ -417,16 +417,28 @@ def _fill_upper(x, offsets, index, period, poff, pi, pj, dx, r):
 
 
 @njit(cache=True, parallel=True)
-def _max_displacement(x, x0, period):
+def _displacements(x, x0, period, out):
+    """out[k] = x_k - x0_k (per axis, minimum image)."""
     n, dim = x.shape
-    dmax = np.zeros(n)
-    for i in prange(n):
-        r2 = 0.0
+    for k in prange(n):
         for a in range(dim):
-            d = min_image(x[i, a] - x0[i, a], period[a])
-            r2 += d * d
-        dmax[i] = r2
-    return np.sqrt(dmax.max()) if n > 0 else 0.0
+            out[k, a] = min_image(x[k, a] - x0[k, a], period[a])
+
+
+def displacement_spread(x, x0, period) -> float:
+    """A bound on max_{i,j} |d_i - d_j| of the displacements d = x - x0: the smaller of
+    2 max_k |d_k| and the diagonal of the displacements' bounding box. A pair list built at
+    x0 with radii R0 then holds every pair with r < R at x while this bound is below
+    min (R0 - R), since r0 <= r + |d_i - d_j|; the box diagonal is Galilean invariant, so a
+    uniform drift does not force rebuilds."""
+    n, dim = x.shape
+    if n == 0:
+        return 0.0
+    d = np.empty((n, dim))
+    _displacements(x, x0, period, d)
+    longest = 2.0 * float(np.sqrt((d * d).sum(axis=1).max()))
+    diagonal = float(np.sqrt(((d.max(axis=0) - d.min(axis=0)) ** 2).sum()))
+    return min(longest, diagonal)
 
 
 # ---------------------------------------------------------------------------------------
@@ -555,10 +567,11 @@ class VerletList:
     A build searches with R0_i = (1 + skin) R_i at positions x0. A later call with positions
     x and radii R is served by filtering the stored candidates, which is exact while
 
-        2 max_k |x_k - x0_k| < min_k (R0_k - R_k)
+        max_{i,j} |d_i - d_j| < min_k (R0_k - R_k),   d = x - x0
 
-    (then r < max(R_i, R_j) implies r0 <= r + |d_i| + |d_j| < max(R0_i, R0_j)); otherwise the
-    list is rebuilt. For constant radii this is ``max displacement < skin R / 2``.
+    (then r < max(R_i, R_j) implies r0 <= r + |d_i - d_j| < max(R0_i, R0_j)), the left side
+    bounded by ``displacement_spread``; otherwise the list is rebuilt. A uniform drift
+    moves no particle relative to another and keeps the list.
     """
 
     def __init__(self, skin=0.1, box: Box | None = None, mode="symmetric"):
@@ -577,8 +590,8 @@ class VerletList:
     def needs_rebuild(self, x, R):
         if self._cand is None or self._x0.shape != x.shape:
             return True
-        disp = _max_displacement(x, self._x0, self._cand.period)
-        return not (2.0 * disp < float(np.min(self._R0 - R)))
+        spread = displacement_spread(x, self._x0, self._cand.period)
+        return not (spread < float(np.min(self._R0 - R)))
 
     def update(self, x, radius) -> Neighbours:
         """Neighbours at positions x (N, dim) with radii ``radius``; rebuilds when needed."""

@@ -52,7 +52,7 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.io.case import NUMBER, Param, nonnegative, positive
 from hybrid.particles.kernels import support_factor, theta, w as kernel_w
-from hybrid.particles.neighbours import (Box, _max_displacement, filter_neighbours,
+from hybrid.particles.neighbours import (Box, displacement_spread, filter_neighbours,
                                         find_neighbours, pair_offset)
 from hybrid.particles.operators import ParticleOperators, _gfac
 from hybrid.particles.smoothing import _solve_h, gather_volume
@@ -233,11 +233,12 @@ class CandidateList:
         self.n_builds += 1
 
     def valid_radius(self, x):
-        """R0_i - 2 max displacement (radii up to which the list is complete), or None."""
+        """R0_i - max_{i,j} |d_i - d_j| (radii up to which the list is complete; the bound of
+        ``neighbours.displacement_spread``), or None."""
         if self.nb is None or self.x0.shape != x.shape:
             return None
-        d = _max_displacement(np.ascontiguousarray(x, dtype=np.float64), self.x0, self.nb.period)
-        return self.R0 - 2.0 * float(d)
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        return self.R0 - displacement_spread(x, self.x0, self.nb.period)
 
     def get(self, x, R):
         """Candidates complete for radii R (rebuilt with (1 + skin) R when needed)."""
