@@ -127,6 +127,19 @@ def _fprime(q, dim, kid):
 
 
 @njit(cache=True, inline="always")
+def _fboth(q, dim, kid):
+    """(f(q), f'(q)) as ``_profile``, inlined (cubic spline written out, the same formulas)."""
+    if kid == CUBIC_SPLINE:
+        if q < 1.0:
+            return 1.0 - 1.5 * q * q + 0.75 * q * q * q, -3.0 * q + 2.25 * q * q
+        if q < 2.0:
+            t = 2.0 - q
+            return 0.25 * t * t * t, -0.75 * t * t
+        return 0.0, 0.0
+    return _profile(q, dim, kid)
+
+
+@njit(cache=True, inline="always")
 def _fvalue(q, dim, kid):
     """f(q), the radial profile (``_profile``; cubic spline written out)."""
     if kid == CUBIC_SPLINE:
@@ -142,13 +155,13 @@ def _fvalue(q, dim, kid):
 @njit(cache=True)
 def theta(q, dim, kid):
     """theta(q) = C_d f(q), so that W(x, h) = theta(|x|/h) / h^d (seed §2.1)."""
-    return norm(dim, kid) * _profile(q, dim, kid)[0]
+    return norm(dim, kid) * _fvalue(q, dim, kid)
 
 
 @njit(cache=True)
 def dtheta(q, dim, kid):
     """theta'(q) = C_d f'(q) (<= 0)."""
-    return norm(dim, kid) * _profile(q, dim, kid)[1]
+    return norm(dim, kid) * _fprime(q, dim, kid)
 
 
 @njit(cache=True, inline="always")

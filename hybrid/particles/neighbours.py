@@ -416,29 +416,31 @@ def _fill_upper(x, offsets, index, period, poff, pi, pj, dx, r):
                 p += 1
 
 
-@njit(cache=True, parallel=True)
-def _displacements(x, x0, period, out):
-    """out[k] = x_k - x0_k (per axis, minimum image)."""
-    n, dim = x.shape
-    for k in prange(n):
-        for a in range(dim):
-            out[k, a] = min_image(x[k, a] - x0[k, a], period[a])
-
-
-def displacement_spread(x, x0, period) -> float:
-    """A bound on max_{i,j} |d_i - d_j| of the displacements d = x - x0: the smaller of
-    2 max_k |d_k| and the diagonal of the displacements' bounding box. A pair list built at
-    x0 with radii R0 then holds every pair with r < R at x while this bound is below
-    min (R0 - R), since r0 <= r + |d_i - d_j|; the box diagonal is Galilean invariant, so a
-    uniform drift does not force rebuilds."""
+@njit(cache=True)
+def displacement_spread(x, x0, period):
+    """A bound on max_{i,j} |d_i - d_j| of the displacements d = x - x0 (minimum image): the
+    smaller of 2 max_k |d_k| and the diagonal of the displacements' bounding box, in one
+    pass. A pair list built at x0 with radii R0 then holds every pair with r < R at x while
+    this bound is below min (R0 - R), since r0 <= r + |d_i - d_j|; the box diagonal is
+    Galilean invariant, so a uniform drift does not force rebuilds."""
     n, dim = x.shape
     if n == 0:
         return 0.0
-    d = np.empty((n, dim))
-    _displacements(x, x0, period, d)
-    longest = 2.0 * float(np.sqrt((d * d).sum(axis=1).max()))
-    diagonal = float(np.sqrt(((d.max(axis=0) - d.min(axis=0)) ** 2).sum()))
-    return min(longest, diagonal)
+    lo = np.full(dim, np.inf)
+    hi = np.full(dim, -np.inf)
+    r2max = 0.0
+    for k in range(n):
+        r2 = 0.0
+        for a in range(dim):
+            d = min_image(x[k, a] - x0[k, a], period[a])
+            r2 += d * d
+            lo[a] = min(lo[a], d)
+            hi[a] = max(hi[a], d)
+        r2max = max(r2max, r2)
+    diag2 = 0.0
+    for a in range(dim):
+        diag2 += (hi[a] - lo[a]) ** 2
+    return min(2.0 * np.sqrt(r2max), np.sqrt(diag2))
 
 
 # ---------------------------------------------------------------------------------------

@@ -78,7 +78,8 @@ from numba import njit, prange
 
 from hybrid.errors import CaseError
 from hybrid.io.case import NUMBER, Param, one_of
-from hybrid.particles.kernels import _profile, norm, support_factor, theta, w as kernel_w
+from hybrid.particles.kernels import (_fboth, _fvalue, _profile, norm, support_factor, theta,
+                                     w as kernel_w)
 from hybrid.particles.neighbours import pair_offset
 from hybrid.particles.operators import _Ba, _gfac, _invert
 from hybrid.physics.euler import cons_to_prim_array
@@ -214,7 +215,7 @@ def _S_shaped(r, h, dim, kid, support, C):
     for m in range(r.shape[0]):
         q = r[m] / h
         if q < support:
-            f, df = _profile(q, dim, kid)
+            f, df = _fboth(q, dim, kid)
             s += C * f
             ds -= C * df * q / h
     return s, ds
@@ -281,7 +282,7 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
             for e in range(c):
                 q = r[e] / hc
                 if q < support:
-                    t += m[jj[e]] * C * _profile(q, dim, kid)[0]
+                    t += m[jj[e]] * C * _fvalue(q, dim, kid)
             rho[i] = t / hd
 
 
