@@ -64,16 +64,22 @@ def norm(dim, kid):
     return 1.0 / (120.0 * pi)
 
 
+@njit(cache=True, inline="always")
+def _cubic(q):
+    """(f(q), f'(q)) of the cubic spline's profile."""
+    if q < 1.0:
+        return 1.0 - 1.5 * q * q + 0.75 * q * q * q, -3.0 * q + 2.25 * q * q
+    if q < 2.0:
+        t = 2.0 - q
+        return 0.25 * t * t * t, -0.75 * t * t
+    return 0.0, 0.0
+
+
 @njit(cache=True)
 def _profile(q, dim, kid):
     """(f(q), f'(q)) of the un-normalised radial profile."""
     if kid == CUBIC_SPLINE:
-        if q < 1.0:
-            return 1.0 - 1.5 * q * q + 0.75 * q * q * q, -3.0 * q + 2.25 * q * q
-        if q < 2.0:
-            t = 2.0 - q
-            return 0.25 * t * t * t, -0.75 * t * t
-        return 0.0, 0.0
+        return _cubic(q)
     if kid == WENDLAND_C2:
         if q >= 2.0:
             return 0.0, 0.0
@@ -128,14 +134,9 @@ def _fprime(q, dim, kid):
 
 @njit(cache=True, inline="always")
 def _fboth(q, dim, kid):
-    """(f(q), f'(q)) as ``_profile``, inlined (cubic spline written out, the same formulas)."""
+    """(f(q), f'(q)) as ``_profile``, inlined (the cubic spline's ``_cubic`` in place)."""
     if kid == CUBIC_SPLINE:
-        if q < 1.0:
-            return 1.0 - 1.5 * q * q + 0.75 * q * q * q, -3.0 * q + 2.25 * q * q
-        if q < 2.0:
-            t = 2.0 - q
-            return 0.25 * t * t * t, -0.75 * t * t
-        return 0.0, 0.0
+        return _cubic(q)
     return _profile(q, dim, kid)
 
 
