@@ -573,10 +573,27 @@ def _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r, ihi, sci):
     return ww * A0, ww * A1, ww * A2
 
 
+@njit(cache=True, inline="always")
+def _pair_area(x, h, w, i, j, period, dim, kid, B, renormalize, mu, corrected, ihi, sci):
+    """(d0, d1, d2, A0, A1, A2): d = x_i - x_j (minimum image) and the pair vector A_ij of
+    ``_area``, plus the closure |A_ij| (mu_i - mu_j) if ``corrected``."""
+    d0, d1, d2, r2 = pair_offset(x, i, j, period)
+    A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, np.sqrt(r2), ihi, sci)
+    if corrected:
+        ar = np.sqrt(A0 * A0 + A1 * A1 + A2 * A2)
+        A0 += ar * (mu[i, 0] - mu[j, 0])
+        if dim > 1:
+            A1 += ar * (mu[i, 1] - mu[j, 1])
+        if dim > 2:
+            A2 += ar * (mu[i, 2] - mu[j, 2])
+    return d0, d1, d2, A0, A1, A2
+
+
 @njit(cache=True, parallel=True)
 def pair_vector_sums(x, h, w, off, idx, period, kid, B, renormalize, out):
     """out[i] = sum_j A_ij over the whole (symmetric) neighbour list, a race-free gather."""
     n, dim = x.shape
+    nomu = np.zeros((1, 3))  # no closure here
     for i in prange(n):
         ihi = 1.0 / h[i]
         sci = _kscale(h[i], dim, kid, 1)
@@ -585,9 +602,8 @@ def pair_vector_sums(x, h, w, off, idx, period, kid, B, renormalize, out):
         s2 = 0.0
         for e in range(off[i], off[i + 1]):
             j = idx[e]
-            d0, d1, d2, r2 = pair_offset(x, i, j, period)
-            r = np.sqrt(r2)
-            A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r, ihi, sci)
+            _, _, _, A0, A1, A2 = _pair_area(x, h, w, i, j, period, dim, kid, B, renormalize,
+                                             nomu, False, ihi, sci)
             s0 += A0
             s1 += A1
             s2 += A2
@@ -619,16 +635,8 @@ def cell_centroids(x, h, w, off, idx, period, kid, B, renormalize, mu, corrected
         vol = 0.0
         for e in range(off[i], off[i + 1]):
             j = idx[e]
-            d0, d1, d2, r2 = pair_offset(x, i, j, period)
-            r = np.sqrt(r2)
-            A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r, ihi, sci)
-            if corrected:
-                ar = np.sqrt(A0 * A0 + A1 * A1 + A2 * A2)
-                A0 += ar * (mu[i, 0] - mu[j, 0])
-                if dim > 1:
-                    A1 += ar * (mu[i, 1] - mu[j, 1])
-                if dim > 2:
-                    A2 += ar * (mu[i, 2] - mu[j, 2])
+            d0, d1, d2, A0, A1, A2 = _pair_area(x, h, w, i, j, period, dim, kid, B,
+                                                renormalize, mu, corrected, ihi, sci)
             sa = -0.5 * (A0 * d0 + A1 * d1 + A2 * d2)  # A_ij . delta_ij, delta_ij = -d/2
             vol += sa
             m0 -= 0.5 * sa * d0
@@ -697,17 +705,8 @@ def _exchange(flux, geo, rec, out):
                 j = idx[e]
                 if j <= i:
                     continue
-                d0, d1, d2, r2 = pair_offset(x, i, j, period)
-                r = np.sqrt(r2)
-                A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r,
-                                   ihi, sci)
-                if corrected:
-                    ar = np.sqrt(A0 * A0 + A1 * A1 + A2 * A2)
-                    A0 += ar * (mu[i, 0] - mu[j, 0])
-                    if dim > 1:
-                        A1 += ar * (mu[i, 1] - mu[j, 1])
-                    if dim > 2:
-                        A2 += ar * (mu[i, 2] - mu[j, 2])
+                d0, d1, d2, A0, A1, A2 = _pair_area(x, h, w, i, j, period, dim, kid, B,
+                                                    renormalize, mu, corrected, ihi, sci)
                 area2 = A0 * A0 + A1 * A1 + A2 * A2
                 if not area2 > 0.0:
                     continue
