@@ -39,6 +39,8 @@ def cmd_run(args) -> int:
     path = find_case(args.case) if args.case is not None else None
     result = run_case(path, overrides=args.set, out_dir=args.out, progress=not args.no_progress,
                       restart=args.restart, threads=args.threads, announce=note)
+    if result.scheme is not None and not result.scheme.comm.root:
+        return 4 if result.stopped else 0  # rank 0 reports an MPI run
     print(result.summary())
     if result.stopped:
         again = f"; continue with: hybrid run --restart {result.checkpoint}" if result.checkpoint else ""
@@ -145,34 +147,30 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from hybrid.mpi.comm import report
+
     args = parser().parse_args(argv)
     try:
         return args.func(args)
     except CaseError as e:
-        print(f"hybrid: error: {one_line(e)}", file=sys.stderr)
-        return 2
+        return report(f"hybrid: error: {one_line(e)}", 2, e)
     except HybridError as e:
-        print(f"hybrid: error: {one_line(e)}", file=sys.stderr)
-        return 3
+        return report(f"hybrid: error: {one_line(e)}", 3, e)
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stdout = open(os.devnull, "w")
         return 0
     except OSError as e:  # the file system refused (permissions, full disk, not a folder)
         name = f" '{e.filename}'" if e.filename else ""
-        print(f"hybrid: error:{name} {one_line(e.strerror or e)}", file=sys.stderr)
-        return 2
+        return report(f"hybrid: error:{name} {one_line(e.strerror or e)}", 2, e)
     except UnicodeError as e:
-        print(f"hybrid: error: not text (UTF-8): {one_line(e)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("hybrid: interrupted", file=sys.stderr)
-        return 130
+        return report(f"hybrid: error: not text (UTF-8): {one_line(e)}", 2, e)
+    except KeyboardInterrupt as e:
+        return report("hybrid: interrupted", 130, e)
     except Exception as e:  # a bug: still one line, the traceback on request
         if os.environ.get("HYBRID_DEBUG"):
             raise
-        print(f"hybrid: internal error: {type(e).__name__}: {one_line(e)} (please report it; "
-              "HYBRID_DEBUG=1 shows the traceback)", file=sys.stderr)
-        return 1
+        return report(f"hybrid: internal error: {type(e).__name__}: {one_line(e)} (please "
+                      "report it; HYBRID_DEBUG=1 shows the traceback)", 1, e)
 
 
 if __name__ == "__main__":

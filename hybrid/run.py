@@ -31,6 +31,7 @@ import hybrid
 from hybrid.errors import CaseError, SolverError, UnphysicalState
 from hybrid.io.case import load_case, restart_case
 from hybrid.initial import get_initial
+from hybrid.mpi.comm import SERIAL
 from hybrid.physics import Euler
 from hybrid.schemes import get_scheme
 from hybrid.time import get_integrator
@@ -97,10 +98,16 @@ def make_law(case: dict):
     return Euler(dim=ph["dim"], gamma=float(ph["gamma"]))
 
 
-def build(case: dict):
-    """Resolved case -> (law, scheme, initial state, exact solution or None)."""
+def build(case: dict, comm=SERIAL):
+    """Resolved case -> (law, scheme, initial state, exact solution or None); on several
+    MPI ranks, the scheme of this rank's share (``hybrid.mpi``)."""
     law = make_law(case)
-    scheme = get_scheme(case["scheme"]["name"]).from_case(case, law)
+    if comm.size > 1:
+        from hybrid.mpi.schemes import distributed_scheme
+
+        scheme = distributed_scheme(case, law, comm)
+    else:
+        scheme = get_scheme(case["scheme"]["name"]).from_case(case, law)
     ic = get_initial(case["initial"]["type"])
     state = scheme.initial_state(lambda x: ic.primitive(np.asarray(x), case["initial"], law))
     exact = ic.exact(case["initial"], law) if ic.exact is not None else None
@@ -250,11 +257,12 @@ class RunLoop:
     :meth:`run` until ``t_end`` or a stop."""
 
     def __init__(self, case: dict, *, out_dir=None, write=True, max_steps=None,
-                 checkpoint=None, progress=False):
+                 checkpoint=None, progress=False, comm=SERIAL):
         self.case = case
+        self.comm = comm
         tcfg, ocfg = case["time"], case["output"]
         self.tcfg, self.ocfg = tcfg, ocfg
-        self.law, self.scheme, state, self.exact = build(case)
+        self.law, self.scheme, state, self.exact = build(case, comm)
         self.integrator = get_integrator(tcfg["integrator"])
         self.t_end = float(tcfg["t_end"])
         self.max_steps = int(max_steps if max_steps is not None else tcfg["max_steps"])
@@ -262,7 +270,7 @@ class RunLoop:
         if tcfg["positivity_fallback"] == "first_order" and not self.scheme.FIRST_ORDER_FALLBACK:
             raise CaseError(f"time.positivity_fallback = 'first_order': scheme "
                             f"'{self.scheme.name}' has no first-order fallback (use 'none')")
-        self.progress = progress
+        self.progress = progress and comm.root
         n_snap = int(ocfg["snapshots"])
         schedule = [self.t_end * k / n_snap for k in range(1, n_snap)] if n_snap > 1 else []
         self.fallbacks = 0
@@ -273,7 +281,7 @@ class RunLoop:
             self.t, self.step = 0.0, 0
             self.dt_before = None  # the checkpoint holding the time steps before dt_since
             self.totals0 = self.scheme.totals(state)
-            self.absolute = drift_scale(self.scheme.extensive(state), self.law.dim)
+            self.absolute = comm.sum(drift_scale(self.scheme.extensive(state), self.law.dim))
             self.snap_times = schedule
         else:
             self._restore(checkpoint, state, schedule)
@@ -292,8 +300,9 @@ class RunLoop:
             raise CheckpointError(f"checkpoint '{ck.path}': its state ({', '.join(sorted(ck.state))})"
                                   f" does not fit scheme '{self.scheme.name}' of the case "
                                   f"({', '.join(sorted(state0))})")
-        self.state = {k: (v if v.ndim else v[()]) if isinstance(v, np.ndarray) else v
-                      for k, v in ((k, ck.state[k]) for k in state0)}  # the scheme's key order
+        whole = {k: (v if v.ndim else v[()]) if isinstance(v, np.ndarray) else v
+                 for k, v in ((k, ck.state[k]) for k in state0)}  # the scheme's key order
+        self.state = self.scheme.restrict(whole, ck.gid)
         try:
             self.scheme.restore_arrays(ck.scheme, self.state)
         except (KeyError, ValueError, IndexError) as e:
@@ -322,10 +331,15 @@ class RunLoop:
         if ck is not None and run_dir.resolve() == ck.path.parent.resolve():
             resume = Resume(ck.entries, ck.snapshot_counts, ck.step)
         self.run_dir = run_dir
-        self.writer = RunWriter(run_dir, resume=resume, provenance={
-            "version": hybrid.__version__, "case": self.case["name"], "title": self.case["title"],
-            **self.scheme.provenance()})
-        if resume is None:
+        provenance = {"version": hybrid.__version__, "case": self.case["name"],
+                      "title": self.case["title"], **self.scheme.provenance()}
+        if self.comm.size > 1:
+            from hybrid.mpi.output import PieceWriter
+
+            self.writer = PieceWriter(self.comm, run_dir, resume=resume, provenance=provenance)
+        else:
+            self.writer = RunWriter(run_dir, resume=resume, provenance=provenance)
+        if resume is None and self.comm.root:
             (run_dir / FILE_NAME).unlink(missing_ok=True)
         self.checkpoint_file = run_dir / FILE_NAME
         self.writer.write_text("case.toml", dumps(self.case))
@@ -341,19 +355,25 @@ class RunLoop:
     def write_checkpoint(self, wall_time):
         from hybrid.io.checkpoint import Checkpoint, write_checkpoint
 
-        state = self.state
-        resume = self.writer.resume_point(self.step)
-        n_done = len(self._schedule()) - len(self.snap_times)
-        ck = Checkpoint(
-            case=self.case, time=self.t, step=self.step, dt=self._dt_history(),
-            next_output_index=n_done,
-            next_output_time=self.snap_times[0] if self.snap_times else self.t_end,
-            totals0=self.totals0, drift_scale=self.absolute,
-            state={k: np.asarray(v) for k, v in state.items()},
-            rows=self.scheme.row_sets(state), gid=self.scheme.global_ids(state),
-            scheme=self.scheme.checkpoint_arrays(state), entries=resume.entries,
-            snapshot_counts=resume.counts, wall_time=wall_time)
-        write_checkpoint(self.checkpoint_file, ck, self.run_dir)
+        scheme = self.scheme
+        state = {k: np.asarray(v) for k, v in scheme.checkpoint_state(self.state).items()}
+        rows, gid = scheme.row_sets(state), scheme.global_ids(self.state)
+        if self.comm.size > 1:  # one file of the whole state, keyed on global ids
+            from hybrid.mpi.checkpoint import gather_state
+
+            state, gid = gather_state(self.comm, state, rows, gid)
+        if self.comm.root:
+            resume = self.writer.resume_point(self.step)
+            n_done = len(self._schedule()) - len(self.snap_times)
+            ck = Checkpoint(
+                case=self.case, time=self.t, step=self.step, dt=self._dt_history(),
+                next_output_index=n_done,
+                next_output_time=self.snap_times[0] if self.snap_times else self.t_end,
+                totals0=self.totals0, drift_scale=self.absolute, state=state, rows=rows,
+                gid=gid, scheme=scheme.checkpoint_arrays(self.state), entries=resume.entries,
+                snapshot_counts=resume.counts, wall_time=wall_time)
+            write_checkpoint(self.checkpoint_file, ck, self.run_dir)
+        self.comm.barrier()  # the file is whole before any rank goes on
         self.dt_before, self.dt_since = self.checkpoint_file, array("d")
         self._last_checkpoint = _time.perf_counter()
 
@@ -385,9 +405,9 @@ class RunLoop:
             try:
                 bad = []
                 for part, kw in parts.items():
-                    bad.append(self.run_dir / f"unphysical{'_' + part if part else ''}"
-                                              f"_{self.step + 1:05d}.vtu")
-                    self.writer.write_vtu(bad[-1], t_new, self.step + 1, **kw)
+                    bad.append(self.writer.write_vtu(
+                        self.run_dir / f"unphysical{'_' + part if part else ''}"
+                                       f"_{self.step + 1:05d}.vtu", t_new, self.step + 1, **kw))
                 where += f", the offending one to {' and '.join(map(str, bad))}"
             except Exception:  # noqa: BLE001 - a broken state need not be writable
                 pass
@@ -398,9 +418,16 @@ class RunLoop:
         step, region, index and position, after writing the last good and the offending state."""
         where = self._keep_last_good(new, self.t + dt)
         pos = ", ".join(f"{c:.6g}" for c in np.atleast_1d(v.position))
-        raise UnphysicalState(
+        raise self._everywhere(UnphysicalState(
             f"unphysical state at t = {self.t + dt:.6g} (step {self.step + 1}): {v.region} "
-            f"{v.index} at x = ({pos}) has {v.what} = {v.value:.6g}{where}; {self._hint()}")
+            f"{v.index} at x = ({pos}) has {v.what} = {v.value:.6g}{where}; {self._hint()}"))
+
+    @staticmethod
+    def _everywhere(error):
+        """``error``, marked as raised by every rank alike (the guard's decisions are
+        reductions over all ranks): the command prints it once, no abort."""
+        error.collective = True
+        return error
 
     def _hint(self):
         fallback = ("" if self.tcfg["positivity_fallback"] != "none" or
@@ -424,8 +451,8 @@ class RunLoop:
         floor = float(tcfg["dt_min"]) or 1e-12 * self.t_end
         if not (dt > floor and math.isfinite(dt)):
             where = self._keep_last_good()
-            raise UnphysicalState(f"time step collapsed at t = {t:.6g} (step {self.step}): dt = "
-                                  f"{dt:.3g}, below time.dt_min = {floor:.3g}{where}; {self._hint()}")
+            raise self._everywhere(UnphysicalState(f"time step collapsed at t = {t:.6g} (step {self.step}): dt = "
+                                  f"{dt:.3g}, below time.dt_min = {floor:.3g}{where}; {self._hint()}"))
         dt = min(dt, self.t_end - t)
         st = self.snap_times
         if st and t + dt > st[0] and st[0] - t > 1e-12 * self.t_end:
@@ -476,16 +503,20 @@ class RunLoop:
                     if st and self.t >= st[0] * (1 - 1e-12):
                         st.pop(0)
                         self.snapshot()
-                    now = _time.perf_counter()
-                    if (every and self.step % every == 0) or (
-                            every_s and now - self._last_checkpoint >= every_s):
-                        self.write_checkpoint(now - wall0)
+                now = _time.perf_counter()
+                # what the clocks and signals decide, decided by all ranks at once
+                due, signalled, late = self._any(
+                    bool(every_s and now - self._last_checkpoint >= every_s),
+                    bool(stop is not None and stop.reason), bool(max_wall and now - wall0 >= max_wall))
+                if writer is not None and ((every and self.step % every == 0) or due):
+                    self.write_checkpoint(now - wall0)
                 if self.progress:
                     bar = self._progress(bar, dt)
-                if stop is not None and stop.reason:
-                    stopped = stop.reason
+                if signalled:
+                    stopped = (stop.reason if stop is not None and stop.reason
+                               else "a signal received by another MPI rank")
                     break
-                if max_wall and _time.perf_counter() - wall0 >= max_wall:
+                if late:
                     stopped = f"time.max_wall_time = {max_wall:g} s reached"
                     break
         except (SolverError, KeyboardInterrupt):
@@ -499,6 +530,12 @@ class RunLoop:
         if not stopped and self.t < self.t_end * (1 - 1e-14):
             stopped = f"step limit reached (max_steps = {self.max_steps})"
         return self._finish(wall, stopped, compile_watch)
+
+    def _any(self, *flags) -> list[bool]:
+        """Each flag or-ed over all ranks (one reduction; itself on one rank)."""
+        if self.comm.size == 1:
+            return list(flags)
+        return [bool(v > 0) for v in self.comm.sum(np.array(flags, dtype=np.float64))]
 
     def _progress(self, bar, dt):
         """The progress bar, started after the first step (so that its rate, hence its ETA,
@@ -515,8 +552,9 @@ class RunLoop:
         scheme, state, law = self.scheme, self.state, self.law
         names = law.conserved_names
         totals = scheme.totals(state)
-        outflow = state.get("outflow", np.zeros_like(totals))
-        scale = np.maximum(np.maximum(self.absolute, drift_scale(scheme.extensive(state), law.dim)), 1e-300)
+        outflow = scheme.total_outflow(state)
+        scale = np.maximum(np.maximum(self.absolute, self.comm.sum(
+            drift_scale(scheme.extensive(state), law.dim))), 1e-300)
         drift = conservation_drift(self.totals0, totals, outflow, scale)
         errors = scheme.l1_errors(state, self.exact, self.t) if self.exact is not None else {}
         diagnostics = scheme.diagnostics(state)
@@ -554,27 +592,37 @@ def run_case(case, overrides=None, out_dir=None, write=True, progress=False,
     threads  : numba threads (default: one below SERIAL_BELOW points, else all)
     announce : called with a message when numba starts compiling kernels (first run only)
     """
-    check_threads(threads)
-    ck = None
-    if restart is not None:
-        from hybrid.io.checkpoint import read_checkpoint
+    from hybrid.mpi.comm import collective, world
 
-        ck = read_checkpoint(restart)
-        case = restart_case(ck.case, overrides)
-        if out_dir is None:
-            out_dir = ck.path.parent
-    else:
-        case = load_case(case, overrides)
-    what = "/".join(str(case["scheme"][k]) for k in ("name", "flux") if k in case["scheme"])
-    watch = CompileWatch(None if announce is None else
-                         lambda: announce(f"compiling kernels for {what}, first run only "
-                                          "(cached for later runs)"))
+    check_threads(threads)
+    comm = world()
+    announce = announce if comm.root else None
     t0 = _time.perf_counter()
+
+    def compiling():  # the resolved case by then (``case`` is rebound below)
+        scheme = case.get("scheme", {}) if isinstance(case, dict) else {}
+        what = "/".join(str(scheme[k]) for k in ("name", "flux") if k in scheme)
+        announce(f"compiling kernels{' for ' + what if what else ''}, first run only "
+                 "(cached for later runs)")
+
+    watch = CompileWatch(None if announce is None else compiling)
     with watch, StopSignals() as stop:
-        with kernel_threads(0, threads):  # set-up: one thread unless told (its size unknown)
-            loop = RunLoop(case, out_dir=out_dir, write=write, max_steps=max_steps,
-                           checkpoint=ck, progress=progress)
-        with kernel_threads(loop.scheme.extensive(loop.state).shape[0], threads):
+        with collective(comm):  # every rank sets up, or all stop with the first error
+            ck = None
+            if restart is not None:
+                from hybrid.io.checkpoint import read_checkpoint
+
+                ck = read_checkpoint(restart)
+                case = restart_case(ck.case, overrides)
+                if out_dir is None:
+                    out_dir = ck.path.parent
+            else:
+                case = load_case(case, overrides)
+            with kernel_threads(0, threads):  # set-up: one thread unless told (size unknown)
+                loop = RunLoop(case, out_dir=out_dir, write=write, max_steps=max_steps,
+                               checkpoint=ck, progress=progress, comm=comm)
+        n_points = comm.sum(float(loop.scheme.extensive(loop.state).shape[0]))
+        with kernel_threads(int(n_points), threads):
             result = loop.run(stop, watch)
     result.total_time = _time.perf_counter() - t0
     return result

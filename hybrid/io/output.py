@@ -225,7 +225,12 @@ def read_snapshots(run_dir: Path, part: str | None = None) -> list[tuple[float, 
 
 
 def read_vtu(path: Path) -> Snapshot:
-    """Read a VTU with meshio; provenance arrays are decoded back to a ``dict[str, str]``."""
+    """Read a VTU with meshio; provenance arrays are decoded back to a ``dict[str, str]``.
+    A PVTU (an MPI run's snapshot) is read as the concatenation of its pieces."""
+    if Path(path).suffix == ".pvtu":
+        from hybrid.io.pvtu import read_pvtu
+
+        return read_pvtu(path)
     try:
         mesh = meshio.read(path, file_format="vtu")
     except (OSError, meshio.ReadError) as err:

@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hybrid.mpi.comm import SERIAL
+
 
 class Violation(NamedTuple):
     """The first unphysical point of a state (``Scheme.unphysical``): its region ("cell",
@@ -35,6 +37,8 @@ class Scheme:
     FIRST_ORDER_FALLBACK: bool = False
 
     law = None
+    #: the communicator its reductions go over (an MPI rank's scheme: ``hybrid.mpi``)
+    comm = SERIAL
 
     @classmethod
     def from_case(cls, case: dict, law):
@@ -82,6 +86,10 @@ class Scheme:
     def totals(self, state: dict) -> np.ndarray:
         """sum_i w_i U_i (mass, momentum, energy)."""
         return column_sums(state["wU"])
+
+    def total_outflow(self, state: dict) -> np.ndarray:
+        """What has left through the boundaries so far (over all ranks)."""
+        return np.asarray(state.get("outflow", np.zeros(self.law.nvar)), dtype=np.float64)
 
     def diagnostics(self, state: dict) -> dict:
         """Scheme-specific figures of a state for the run summary (default: none)."""
@@ -164,6 +172,16 @@ class Scheme:
     def restore_arrays(self, arrays: dict[str, np.ndarray], state: dict) -> None:
         """Install what ``checkpoint_arrays`` returned, for the restored ``state``
         (default: nothing)."""
+
+    def checkpoint_state(self, state: dict) -> dict:
+        """The state as a checkpoint stores it: the rows this process owns (an MPI rank's
+        scheme drops its halo rows and sums the outflow over ranks; default: all of it)."""
+        return state
+
+    def restrict(self, state: dict, gid: dict[str, np.ndarray]) -> dict:
+        """The rows of a checkpoint's whole ``state`` (keyed on global ids ``gid``) that this
+        process holds (default: all of them)."""
+        return state
 
     def point_sets(self, state: dict) -> dict[str, int]:
         """The point sets whose rows the state arrays index, name -> number of rows (a

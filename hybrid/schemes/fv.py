@@ -184,6 +184,9 @@ class FiniteVolume(Scheme):
         # hybrid runs: the faces of the interface carry no flux (the particles' pairs with the
         # buffer particles in the cells do)
         self.coupled_faces = nb_faces_of(self.btype, COUPLED)
+        # the boundary faces whose flux the outflow books (None: all; an MPI rank: the
+        # global boundary faces of its owned cells, ``hybrid.mpi.fv``)
+        self.counted_bfaces = None
         self.bpairs = PairSet(mesh.bcell, mesh.n_cells + np.arange(nb, dtype=np.int64), mesh.bA, mesh.bx)
         self.perimeter = cell_perimeters(mesh.faces.i, mesh.faces.j, mesh.faces.A,
                                          mesh.bcell, mesh.bA, mesh.n_cells)
@@ -279,6 +282,8 @@ class FiniteVolume(Scheme):
         if self.coupled_faces.size:  # take the interface fluxes back out
             np.add.at(dU, self.mesh.bcell[self.coupled_faces], Gb[self.coupled_faces])
             Gb[self.coupled_faces] = 0.0
+        if self.counted_bfaces is not None:
+            Gb = Gb[self.counted_bfaces]
         return {"wU": dU, "outflow": Gb.sum(axis=0)}
 
     def limited_gradients(self, W):
@@ -333,7 +338,10 @@ class FiniteVolume(Scheme):
             F[g.fi.shape[0] + self.coupled_faces] = 0.0
         dU = np.empty_like(W)
         gather_pair_fluxes(g.offsets, g.face, g.sign, F, dU)
-        return {"wU": dU, "outflow": F[g.fi.shape[0]:].sum(axis=0)}
+        Fb = F[g.fi.shape[0]:]
+        if self.counted_bfaces is not None:
+            Fb = Fb[self.counted_bfaces]
+        return {"wU": dU, "outflow": Fb.sum(axis=0)}
 
     def _line_work(self):
         """The work arrays of the 1D kernel (``fv_line``), allocated once; None if the

@@ -1,0 +1,65 @@
+"""Halo exchange: the rows of the cells (or points) a rank holds but does not own are copied
+from their owners before every stage.
+
+    plan = HaloPlan.build(comm, gids, n_owned, owner_of_halo)
+    plan.exchange(a)      a[halo rows] <- the owners' rows, for any (n_local, ...) array
+
+The plan is set up once with one all-to-all of global ids: every rank tells each owner which
+of its rows it holds as halo, sorted by global id; the messages are then plain arrays of
+rows (non-blocking sends and receives), timed in ``seconds`` (the issue's breakdown: time
+in the exchange, including waiting for the neighbours).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+class HaloPlan:
+    def __init__(self, comm, send: dict[int, np.ndarray], recv: dict[int, np.ndarray]):
+        self.comm = comm
+        self.send = send  # rank -> local rows to send
+        self.recv = recv  # rank -> local rows to fill
+        self.seconds = 0.0
+        self.messages = 0
+        self.bytes = 0
+
+    @classmethod
+    def build(cls, comm, gids: np.ndarray, n_owned: int, halo_owner: np.ndarray) -> "HaloPlan":
+        """gids (n_local,) global ids of the local rows (owned first, ascending), halo_owner
+        (n_local - n_owned,) the rank owning each halo row."""
+        halo = np.arange(n_owned, gids.shape[0])
+        recv, asks = {}, [np.empty(0, dtype=np.int64)] * comm.size
+        for q in np.unique(halo_owner):
+            rows = halo[halo_owner == q]
+            rows = rows[np.argsort(gids[rows], kind="stable")]
+            recv[int(q)] = rows
+            asks[int(q)] = gids[rows]
+        asked = comm.alltoall(asks)
+        owned = gids[:n_owned]  # ascending
+        send = {q: np.searchsorted(owned, want).astype(np.int64)
+                for q, want in enumerate(asked) if len(want)}
+        return cls(comm, send, recv)
+
+    def exchange(self, a: np.ndarray) -> None:
+        """a[recv rows] <- the owners' rows, in place."""
+        t0 = time.perf_counter()
+        MPI = self.comm.MPI
+        comm = self.comm.comm
+        requests, buffers = [], []
+        for q, rows in self.recv.items():
+            buf = np.empty((rows.shape[0],) + a.shape[1:], dtype=a.dtype)
+            buffers.append((rows, buf))
+            requests.append(comm.Irecv(buf, source=q, tag=7))
+        sent = []
+        for q, rows in self.send.items():
+            buf = np.ascontiguousarray(a[rows])
+            sent.append(buf)
+            requests.append(comm.Isend(buf, dest=q, tag=7))
+            self.bytes += buf.nbytes
+        MPI.Request.Waitall(requests)
+        for rows, buf in buffers:
+            a[rows] = buf
+        self.messages += len(self.send)
+        self.seconds += time.perf_counter() - t0

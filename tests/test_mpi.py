@@ -1,0 +1,213 @@
+"""MPI runs (``mpiexec -n K hybrid run``) give the serial answer: every field bit for bit on
+2 and 3 ranks (and on 4 oversubscribed ranks), conservation to round-off across ranks,
+restart from any rank count to any other, one PVTU of per-rank pieces per snapshot, one-line
+errors (and an error on one rank ends all ranks, no hang).
+
+Needs the extra ``pip install ".[mpi]"`` (mpi4py, the Open MPI wheel, pymetis); without it
+the module is skipped (``.ci/run`` installs it and runs this module after the default suite).
+"""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import CASES
+from hybrid.io.checkpoint import read_checkpoint
+from hybrid.io.output import read_collection, read_snapshots, read_vtu
+from hybrid.run import drift_scale
+
+pytest.importorskip("mpi4py", reason="the MPI extra is not installed: pip install \".[mpi]\"")
+pytest.importorskip("pymetis", reason="the MPI extra is not installed: pip install \".[mpi]\"")
+if shutil.which("mpiexec") is None:
+    pytest.skip("no mpiexec on PATH (pip install \".[mpi]\" brings Open MPI's)",
+                allow_module_level=True)
+
+#: the Open MPI wheel refuses root without --allow-run-as-root; 2-core machines need
+#: --oversubscribe for more ranks than cores
+LAUNCH = ["mpiexec", *(["--allow-run-as-root"] if os.geteuid() == 0 else []), "--oversubscribe"]
+
+#: (case, overrides): triangles from gmsh with walls and open ends (MUSCL-Hancock, adaptive
+#: flux); periodic triangles (SSP-RK3, Venkatakrishnan); quads with characteristic far
+#: fields and characteristic limiting
+CASES_2D = {
+    "sod_tri": ("sod_fv_2d.toml", ["time.max_steps=120"]),
+    "vortex_periodic": ("isentropic_vortex_fv.toml", ["time.max_steps=40"]),
+    "channel_quads": ("channel_subsonic_fv.toml", ["time.max_steps=40", "mesh.element=quad",
+                                                   "scheme.variables=characteristic"]),
+}
+
+
+def hybrid_run(ranks, args, cwd, timeout=300):
+    """``hybrid run ARGS`` on ``ranks`` MPI ranks (0: without mpiexec); the process, done."""
+    cmd = [sys.executable, "-m", "hybrid.cli", "run", "--no-progress", *args]
+    if ranks:
+        cmd = [*LAUNCH, "-n", str(ranks), *cmd]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def case_args(name, out):
+    case, sets = CASES_2D[name]
+    return [str(CASES / case), "--out", str(out), *(a for s in sets for a in ("--set", s))]
+
+
+def assert_bitwise(a, b):
+    """Two checkpoints hold the same cells (global ids) with the same w U, bit for bit, after
+    the same time steps; the outflow (a sum over ranks) agrees to round-off."""
+    ca, cb = read_checkpoint(a), read_checkpoint(b)
+    assert ca.step == cb.step and ca.time == cb.time
+    assert np.array_equal(ca.dt, cb.dt)
+    assert np.array_equal(ca.gid["points"], cb.gid["points"])
+    assert np.array_equal(ca.state["wU"], cb.state["wU"])
+    scale = drift_scale(ca.state["wU"], 2)  # the run summary's scale of each total
+    assert np.all(np.abs(ca.state["outflow"] - cb.state["outflow"]) <= 1e-13 * scale)
+
+
+@pytest.fixture(scope="module")
+def serial_runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("serial")
+    for name in CASES_2D:
+        p = hybrid_run(0, case_args(name, root / name), root)
+        assert p.returncode == 4, p.stderr  # stopped at time.max_steps
+    return root
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+@pytest.mark.parametrize("name", list(CASES_2D))
+def test_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
+    p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
+    assert p.returncode == 4, p.stderr
+    assert p.stdout.count("conservation drift") == 1  # rank 0 reports, once
+    assert_bitwise(serial_runs / name / "checkpoint.h5", tmp_path / "run" / "checkpoint.h5")
+    drift = json.loads((tmp_path / "run" / "summary.json").read_text())["drift"]
+    assert max(drift.values()) <= 1e-12, drift
+
+
+def test_four_oversubscribed_ranks(serial_runs, tmp_path):
+    p = hybrid_run(4, case_args("vortex_periodic", tmp_path / "run"), tmp_path)
+    assert p.returncode == 4, p.stderr
+    assert_bitwise(serial_runs / "vortex_periodic" / "checkpoint.h5",
+                   tmp_path / "run" / "checkpoint.h5")
+
+
+def test_conservation_over_many_steps_across_ranks(tmp_path):
+    """Periodic vortex, 400 steps on 3 ranks: mass, momentum and energy to round-off."""
+    args = [str(CASES / "isentropic_vortex_fv.toml"), "--out", str(tmp_path / "run"),
+            "--set", "time.max_steps=400", "--set", "output.snapshots=1"]
+    p = hybrid_run(3, args, tmp_path)
+    assert p.returncode == 4, p.stderr
+    drift = json.loads((tmp_path / "run" / "summary.json").read_text())["drift"]
+    assert max(drift.values()) <= 1e-12, drift
+
+
+def test_restart_on_other_rank_counts(serial_runs, tmp_path):
+    """60 steps on 2 ranks, 30 more on 3, the last 30 on one process: the serial 120 steps."""
+    out = tmp_path / "run"
+    steps = lambda n: ["--set", f"time.max_steps={n}"]  # noqa: E731
+    p = hybrid_run(2, case_args("sod_tri", out)[:3] + steps(60), tmp_path)
+    assert p.returncode == 4, p.stderr
+    p = hybrid_run(3, ["--restart", str(out)] + steps(90), tmp_path)
+    assert p.returncode == 4, p.stderr
+    p = hybrid_run(0, ["--restart", str(out)] + steps(120), tmp_path)
+    assert p.returncode == 4, p.stderr
+    assert_bitwise(serial_runs / "sod_tri" / "checkpoint.h5", out / "checkpoint.h5")
+    # the serial run can go on on 2 ranks as well
+    again = tmp_path / "again"
+    shutil.copytree(serial_runs / "sod_tri", again)
+    p = hybrid_run(2, ["--restart", str(again)] + steps(130), tmp_path)
+    p0 = hybrid_run(0, case_args("sod_tri", tmp_path / "s130")[:3] + steps(130), tmp_path)
+    assert p.returncode == 4 and p0.returncode == 4, p.stderr + p0.stderr
+    assert_bitwise(tmp_path / "s130" / "checkpoint.h5", again / "checkpoint.h5")
+
+
+def test_snapshots_are_pvtu_of_rank_pieces(serial_runs, tmp_path):
+    """Every snapshot is a PVTU naming one piece per rank; VTK reads it as the whole mesh,
+    and its fields, put in global-id order, are the serial snapshot's bit for bit."""
+    pv = pytest.importorskip("pyvista")
+    p = hybrid_run(3, case_args("sod_tri", tmp_path / "run"), tmp_path)
+    assert p.returncode == 4, p.stderr
+    snaps = read_snapshots(tmp_path / "run")
+    serial = read_snapshots(serial_runs / "sod_tri")
+    assert [t for t, _ in snaps] == [t for t, _ in serial]
+    last = snaps[-1][1]
+    assert last.suffix == ".pvtu"
+    assert sorted(q.name for q in last.parent.glob(last.stem + ".r*.vtu")) == [
+        f"{last.stem}.r{q:05d}.vtu" for q in range(3)]
+    grid = pv.read(last)
+    s0 = read_vtu(serial[-1][1])
+    assert grid.n_cells == s0.cell_data["density"].shape[0]
+    s = read_vtu(last)
+    order = np.argsort(s.cell_data["global_id"])
+    for k, v in s0.cell_data.items():
+        assert np.array_equal(s.cell_data[k][order], v), k
+    assert len(read_collection(tmp_path / "run")) == len(snaps)
+
+
+def test_bad_input_is_one_line_once(tmp_path):
+    p = hybrid_run(2, [str(CASES / "sod_fv_2d.toml"), "--set", "scheme.limiter=nonsense",
+                       "--out", str(tmp_path / "a")], tmp_path)
+    assert p.returncode == 2
+    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("hybrid: error:")]
+    assert len(lines) == 1 and "nonsense" in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_particle_schemes_say_they_run_serially(tmp_path):
+    p = hybrid_run(2, [str(CASES / "sod_sph_ale_2d.toml"), "--out", str(tmp_path / "a")],
+                   tmp_path)
+    assert p.returncode == 2
+    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("hybrid: error:")]
+    assert len(lines) == 1 and "MPI" in lines[0], p.stderr
+
+
+def test_error_on_one_rank_ends_all(tmp_path):
+    """Rank 1 cannot write its piece of the third snapshot (a folder is in the way): it
+    says so in one line and MPI_Abort ends every rank (exit code 2), no hang."""
+    out = tmp_path / "run"
+    cmd = [*LAUNCH, "-n", "2", sys.executable, "-m", "hybrid.cli", "run", "--no-progress",
+           str(CASES / "sod_fv_2d.toml"), "--out", str(out), "--set", "output.snapshots=40",
+           "--set", "time.t_end=0.4"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    blocked = out / "snapshots" / "run_00003.r00001.vtu"
+    deadline = time.monotonic() + 120
+    while not (out / "snapshots" / "run_00000.pvtu").exists():
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    blocked.mkdir()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("hybrid: error:")]
+    assert len(lines) == 1 and "run_00003.r00001.vtu" in lines[0], err
+
+
+def test_sigterm_stops_every_rank_with_a_checkpoint(tmp_path):
+    """SIGTERM to one rank only (as a batch system signals the processes; mpiexec itself
+    would kill the job): every rank stops after the same step, the checkpoint is written
+    collectively, exit code 4; the restart on 3 ranks goes on."""
+    out = tmp_path / "run"
+    cmd = [*LAUNCH, "-n", "2", sys.executable, "-m", "hybrid.cli", "run", "--no-progress",
+           str(CASES / "sod_fv_2d.toml"), "--out", str(out), "--set", "time.t_end=2.0"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 120
+    while not ((out / "history.csv").exists() and
+               (out / "history.csv").read_text().count("\n") > 20):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    ranks = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True,
+                           text=True).stdout.split()
+    assert len(ranks) == 2
+    os.kill(int(max(ranks, key=int)), signal.SIGTERM)
+    stdout, err = proc.communicate(timeout=120)
+    assert proc.returncode == 4, err
+    assert "SIGTERM" in stdout or "another MPI rank" in stdout
+    ck = read_checkpoint(out / "checkpoint.h5")
+    assert 0.0 < ck.time < 2.0 and ck.state["wU"].shape[0] == 9372
+    p = hybrid_run(3, ["--restart", str(out), "--set", f"time.max_steps={ck.step + 5}"], tmp_path)
+    assert p.returncode == 4 and read_checkpoint(out / "checkpoint.h5").step == ck.step + 5
