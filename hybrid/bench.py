@@ -133,14 +133,13 @@ def bench_fv1d_hancock(repeats=5, size="full"):
             "outside_numba_fraction": statistics.median(outside)}
 
 
-def bench_fv2d(repeats=5, size="full", integrator="ssp_rk2"):
-    """2D Euler, MUSCL + HLLC + Barth-Jespersen, SSP-RK2, ~200k triangles (isentropic vortex)."""
-    from hybrid.run import build
+def fv2d_case(size="full", integrator="ssp_rk2"):
+    """The case of the 2D finite-volume benchmarks: the isentropic vortex on ~200k periodic
+    triangles (2 x 316^2; 'small': 2 x 39^2), MUSCL + HLLC + Barth-Jespersen."""
     from hybrid.io.case import load_case
-    from hybrid.time import get_integrator
 
     n = 317 if size == "full" else 40
-    case = load_case({
+    return load_case({
         "title": "bench", "description": "bench", "reference": "bench", "name": "bench_fv2d",
         "physics": {"dim": 2},
         "mesh": {"type": "rectangle", "cells": [n - 1, n - 1], "bounds": [[0, 10], [0, 10]],
@@ -149,6 +148,15 @@ def bench_fv2d(repeats=5, size="full", integrator="ssp_rk2"):
         "scheme": {"name": "fv", "flux": "hllc", "order": 2, "limiter": "barth_jespersen"},
         "time": {"t_end": 1.0, "integrator": integrator},
     })
+
+
+def bench_fv2d(repeats=5, size="full", integrator="ssp_rk2"):
+    """2D Euler, MUSCL + HLLC + Barth-Jespersen, SSP-RK2, ~200k triangles (isentropic vortex)."""
+    from hybrid.run import build
+    from hybrid.io.case import load_case
+    from hybrid.time import get_integrator
+
+    case = fv2d_case(size, integrator)
     law, scheme, state, _ = build(case)
     name = integrator
     integrator = get_integrator(integrator)

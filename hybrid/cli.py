@@ -5,6 +5,8 @@
     hybrid cases [--dir DIR]
     hybrid plot RUN_DIR
     hybrid bench [NAME ...]
+    mpiexec -n K hybrid bench --mpi [--size small] [--threads N]
+    mpiexec -n K hybrid run CASE.toml ...   (finite-volume cases; the extra hybrid[mpi])
     hybrid validate [--quick] [--out DIR] [--only STUDY ...]
     hybrid --version
 
@@ -89,6 +91,15 @@ def cmd_plot(args) -> int:
 def cmd_bench(args) -> int:
     from hybrid.bench import run_benchmarks
 
+    if args.mpi:
+        from hybrid.mpi.bench import bench_fv2d_mpi, report
+
+        if args.names:
+            raise CaseError("bench --mpi runs the MPI finite-volume benchmark only; give no names")
+        r = bench_fv2d_mpi(repeats=args.repeats, size=args.size, threads=args.threads or 1)
+        if r is not None:
+            print(report(r), flush=True)
+        return 0
     run_benchmarks(args.names, repeats=args.repeats, size=args.size)
     return 0
 
@@ -137,6 +148,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
     b.add_argument("--repeats", type=int, default=5)
     b.add_argument("--size", choices=("small", "full"), default="full")
+    b.add_argument("--mpi", action="store_true",
+                   help="under mpiexec: the per-rank breakdown of an MPI finite-volume step")
+    b.add_argument("--threads", type=int, metavar="N", help="numba threads per rank (--mpi; default 1)")
     b.set_defaults(func=cmd_bench)
     v = sub.add_parser("validate", help="run the validation set, write a report, exit 1 on a missed threshold")
     v.add_argument("--quick", action="store_true", help="the quick set (minutes; what CI always runs)")

@@ -34,12 +34,13 @@ LAUNCH = ["mpiexec", *(["--allow-run-as-root"] if os.geteuid() == 0 else []), "-
 
 #: (case, overrides): triangles from gmsh with walls and open ends (MUSCL-Hancock, adaptive
 #: flux); periodic triangles (SSP-RK3, Venkatakrishnan); quads with characteristic far
-#: fields and characteristic limiting
-CASES_2D = {
+#: fields and characteristic limiting; tetrahedra (3D Sod)
+MESH_CASES = {
     "sod_tri": ("sod_fv_2d.toml", ["time.max_steps=120"]),
     "vortex_periodic": ("isentropic_vortex_fv.toml", ["time.max_steps=40"]),
     "channel_quads": ("channel_subsonic_fv.toml", ["time.max_steps=40", "mesh.element=quad",
                                                    "scheme.variables=characteristic"]),
+    "sod_tets_3d": ("sod_fv_3d.toml", ["time.max_steps=12"]),
 }
 
 
@@ -52,7 +53,7 @@ def hybrid_run(ranks, args, cwd, timeout=300):
 
 
 def case_args(name, out):
-    case, sets = CASES_2D[name]
+    case, sets = MESH_CASES[name]
     return [str(CASES / case), "--out", str(out), *(a for s in sets for a in ("--set", s))]
 
 
@@ -71,14 +72,14 @@ def assert_bitwise(a, b):
 @pytest.fixture(scope="module")
 def serial_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("serial")
-    for name in CASES_2D:
+    for name in MESH_CASES:
         p = hybrid_run(0, case_args(name, root / name), root)
         assert p.returncode == 4, p.stderr  # stopped at time.max_steps
     return root
 
 
 @pytest.mark.parametrize("ranks", [2, 3])
-@pytest.mark.parametrize("name", list(CASES_2D))
+@pytest.mark.parametrize("name", list(MESH_CASES))
 def test_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
     p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
     assert p.returncode == 4, p.stderr
@@ -155,6 +156,24 @@ def test_bad_input_is_one_line_once(tmp_path):
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("hybrid: error:")]
     assert len(lines) == 1 and "nonsense" in lines[0], p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_bench_breakdown(tmp_path):
+    """``hybrid bench --mpi`` on 2 ranks: per-rank compute / halo / wait / other, the
+    2-rank speed-up and the model (timings are reported, not asserted: only that every
+    rank reports its parts and that the halo volume is that of its halo cells)."""
+    cmd = [*LAUNCH, "-n", "2", sys.executable, "-m", "hybrid.cli", "bench", "--mpi",
+           "--size", "small", "--repeats", "1"]
+    p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    rows = [dict(kv.split("=") for kv in ln.split()) for ln in p.stdout.splitlines()
+            if ln.startswith("rank=")]
+    assert [r["rank"] for r in rows] == ["0", "1"]
+    for r in rows:
+        assert all(float(r[k]) >= 0.0 for k in ("compute", "halo", "wait", "step"))
+        # every halo cell arrives once per exchange with its 4 float64 of w U
+        assert float(r["bytes_per_exchange"]) == 32 * int(r["halo_cells"])
+    assert "speedup=" in p.stdout and "cluster_efficiency=" in p.stdout
 
 
 def test_particle_schemes_say_they_run_serially(tmp_path):

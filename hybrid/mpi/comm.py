@@ -7,6 +7,7 @@ A one-process run uses ``SERIAL`` (identity reductions) and never imports mpi4py
 from __future__ import annotations
 
 import os
+import time
 from contextlib import contextmanager
 
 import numpy as np
@@ -75,21 +76,30 @@ class MPIComm:
         self.rank = comm.Get_rank()
         self.size = comm.Get_size()
         self.root = self.rank == 0
+        self.reduce_seconds = 0.0  # time in sum / min / any (waiting for the slowest rank)
 
     def sum(self, a):
+        t0 = time.perf_counter()
         a = np.asarray(a, dtype=np.float64)
         out = np.empty_like(a)
         self.comm.Allreduce(np.ascontiguousarray(a), out, op=self.MPI.SUM)
+        self.reduce_seconds += time.perf_counter() - t0
         return out if out.ndim else float(out)
 
     def min(self, x):
-        return self.comm.allreduce(float(x), op=self.MPI.MIN)
+        t0 = time.perf_counter()
+        m = self.comm.allreduce(float(x), op=self.MPI.MIN)
+        self.reduce_seconds += time.perf_counter() - t0
+        return m
 
     def max(self, x):
         return self.comm.allreduce(float(x), op=self.MPI.MAX)
 
     def any(self, flag: bool) -> bool:
-        return bool(self.comm.allreduce(bool(flag), op=self.MPI.LOR))
+        t0 = time.perf_counter()
+        out = bool(self.comm.allreduce(bool(flag), op=self.MPI.LOR))
+        self.reduce_seconds += time.perf_counter() - t0
+        return out
 
     def barrier(self):
         self.comm.Barrier()

@@ -6,8 +6,9 @@ from their owners before every stage.
 
 The plan is set up once with one all-to-all of global ids: every rank tells each owner which
 of its rows it holds as halo, sorted by global id; the messages are then plain arrays of
-rows (non-blocking sends and receives), timed in ``seconds`` (the issue's breakdown: time
-in the exchange, including waiting for the neighbours).
+rows (non-blocking sends and receives). ``seconds`` is the time spent in exchanges,
+``wait_seconds`` the part of it spent waiting for the neighbours' rows (``Waitall``);
+``bytes`` and ``messages`` count what this rank received.
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ class HaloPlan:
         self.send = send  # rank -> local rows to send
         self.recv = recv  # rank -> local rows to fill
         self.seconds = 0.0
+        self.wait_seconds = 0.0
+        self.exchanges = 0
         self.messages = 0
         self.bytes = 0
 
@@ -52,14 +55,17 @@ class HaloPlan:
             buf = np.empty((rows.shape[0],) + a.shape[1:], dtype=a.dtype)
             buffers.append((rows, buf))
             requests.append(comm.Irecv(buf, source=q, tag=7))
+            self.bytes += buf.nbytes
         sent = []
         for q, rows in self.send.items():
             buf = np.ascontiguousarray(a[rows])
             sent.append(buf)
             requests.append(comm.Isend(buf, dest=q, tag=7))
-            self.bytes += buf.nbytes
+        t1 = time.perf_counter()
         MPI.Request.Waitall(requests)
+        self.wait_seconds += time.perf_counter() - t1
         for rows, buf in buffers:
             a[rows] = buf
-        self.messages += len(self.send)
+        self.exchanges += 1
+        self.messages += len(self.recv)
         self.seconds += time.perf_counter() - t0
