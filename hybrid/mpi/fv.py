@@ -21,6 +21,7 @@ import numpy as np
 from hybrid.errors import CaseError
 from hybrid.mpi.halo import HaloPlan
 from hybrid.mpi.partition import cell_owners, halo_layers
+from hybrid.mpi.reduce import global_weighted_l1
 from hybrid.mpi.submesh import submesh
 from hybrid.schemes.base import Scheme, column_sums
 from hybrid.schemes.fv import FiniteVolume, all_physical, build_mesh, fv_time_step
@@ -115,13 +116,7 @@ class DistributedFV(FiniteVolume):
         W = self.cell_primitives(state)[:n]
         We = (exact.cell_averages(self.mesh, t)[:n] if hasattr(exact, "cell_averages")
               else exact(self.mesh.centroids[:n], t))
-        w = self.volumes[:n]
-        dim = self.law.dim
-        dv = np.linalg.norm(W[:, 1:1 + dim] - We[:, 1:1 + dim], axis=1)
-        sums = self.comm.sum(np.array([(w * np.abs(W[:, 0] - We[:, 0])).sum(), (w * dv).sum(),
-                                       (w * np.abs(W[:, -1] - We[:, -1])).sum(), w.sum()]))
-        return {"density": float(sums[0] / sums[3]), "velocity": float(sums[1] / sums[3]),
-                "pressure": float(sums[2] / sums[3])}
+        return global_weighted_l1(self.comm, W, We, self.volumes[:n], self.law.dim)
 
     def snapshot(self, state):
         """The owned cells (a piece of the snapshot), with their global ids."""

@@ -30,18 +30,25 @@ class HaloPlan:
 
     @classmethod
     def build(cls, comm, gids: np.ndarray, n_owned: int, halo_owner: np.ndarray) -> "HaloPlan":
-        """gids (n_local,) global ids of the local rows (owned first, ascending), halo_owner
-        (n_local - n_owned,) the rank owning each halo row."""
-        halo = np.arange(n_owned, gids.shape[0])
+        """Rows ordered owned first: gids (n_local,) global ids of the local rows (owned
+        ascending, then the halo), halo_owner (n_local - n_owned,) the rank owning each halo
+        row."""
+        n = gids.shape[0]
+        return cls.of_rows(comm, gids, np.arange(n_owned), np.arange(n_owned, n), halo_owner)
+
+    @classmethod
+    def of_rows(cls, comm, gids, owned_rows, halo_rows, halo_owner) -> "HaloPlan":
+        """Any row order: ``owned_rows`` (ascending global id) and ``halo_rows`` index the
+        local rows, ``halo_owner`` the rank owning each halo row."""
         recv, asks = {}, [np.empty(0, dtype=np.int64)] * comm.size
         for q in np.unique(halo_owner):
-            rows = halo[halo_owner == q]
+            rows = halo_rows[halo_owner == q]
             rows = rows[np.argsort(gids[rows], kind="stable")]
             recv[int(q)] = rows
             asks[int(q)] = gids[rows]
         asked = comm.alltoall(asks)
-        owned = gids[:n_owned]  # ascending
-        send = {q: np.searchsorted(owned, want).astype(np.int64)
+        owned = gids[owned_rows]  # ascending
+        send = {q: owned_rows[np.searchsorted(owned, want)].astype(np.int64)
                 for q, want in enumerate(asked) if len(want)}
         return cls(comm, send, recv)
 

@@ -68,3 +68,67 @@ def halo_layers(mesh, owned: np.ndarray, layers: int = 2) -> list[np.ndarray]:
         out.append(nb)
         front = nb
     return out
+
+
+# ----------------------------------------------------------------------------- particles
+def rcb_boxes(x: np.ndarray, weights: np.ndarray, nparts: int, lo, hi) -> np.ndarray:
+    """Recursive coordinate bisection of the box [lo, hi) into ``nparts`` boxes (nparts, 2,
+    dim) holding equal shares of ``weights`` of the points x (N, dim): a box of k parts is
+    cut across its longest side, at the midpoint between the two points where the weight
+    to the left reaches k_left / k of the box's (k_left = k // 2). Deterministic: every
+    rank computes the same boxes from the same points."""
+    dim = x.shape[1]
+    boxes = np.empty((nparts, 2, dim))
+
+    def split(rows, blo, bhi, first, k):
+        if k == 1:
+            boxes[first, 0], boxes[first, 1] = blo, bhi
+            return
+        axis = int(np.argmax(bhi - blo))
+        order = rows[np.argsort(x[rows, axis], kind="stable")]
+        c = np.cumsum(weights[order])
+        kl = k // 2
+        m = int(np.searchsorted(c, c[-1] * kl / k)) if c.size else 0
+        m = min(max(m, 1), max(order.size - 1, 1))
+        if order.size >= 2:
+            cut = 0.5 * (x[order[m - 1], axis] + x[order[m], axis])
+        else:
+            cut = 0.5 * (blo[axis] + bhi[axis])
+        left_hi, right_lo = bhi.copy(), blo.copy()
+        left_hi[axis] = right_lo[axis] = cut
+        left = x[order, axis] < cut
+        split(order[left], blo, left_hi, first, kl)
+        split(order[~left], right_lo, bhi, first + kl, k - kl)
+
+    split(np.arange(x.shape[0]), np.asarray(lo, dtype=float), np.asarray(hi, dtype=float), 0,
+          nparts)
+    return boxes
+
+
+def box_owner(x: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """The box holding each point (lo <= x < hi on every axis; points wrapped into the
+    domain first). Points on no box (outside the domain) go to the nearest box."""
+    inside = np.all((x[:, None, :] >= boxes[None, :, 0]) & (x[:, None, :] < boxes[None, :, 1]),
+                    axis=2)
+    owner = np.argmax(inside, axis=1)
+    lost = ~inside.any(axis=1)
+    if lost.any():
+        d = box_distance(x[lost], boxes, np.zeros(x.shape[1]))
+        owner[lost] = np.argmin(d, axis=1)
+    return owner.astype(np.int64)
+
+
+def box_distance(x: np.ndarray, boxes: np.ndarray, period: np.ndarray) -> np.ndarray:
+    """(N, nboxes) distance of every point to every box (minimum image on the axes where
+    ``period`` > 0)."""
+    lo, hi = boxes[None, :, 0], boxes[None, :, 1]
+    p = x[:, None, :]
+    d = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+    per = period > 0
+    if per.any():
+        L = period[None, None, :]
+        # the distance to the box from the nearest periodic image of the point
+        alt = np.minimum(np.maximum(np.maximum(lo - (p + L), (p + L) - hi), 0.0),
+                         np.maximum(np.maximum(lo - (p - L), (p - L) - hi), 0.0))
+        d = np.where(per[None, None, :], np.minimum(d, alt), d)
+    return np.sqrt((d * d).sum(axis=2))

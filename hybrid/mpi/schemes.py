@@ -11,5 +11,9 @@ def distributed_scheme(case: dict, law, comm):
         from hybrid.mpi.fv import DistributedFV
 
         return DistributedFV.from_case(case, law, comm)
-    raise CaseError(f"scheme.name = '{name}' does not run on several MPI ranks yet (finite "
-                    f"volumes, 'fv', do); run it without mpiexec")
+    if name == "sph-ale":
+        from hybrid.mpi.sph_ale import DistributedSPHALE
+
+        return DistributedSPHALE.from_case(case, law, comm)
+    raise CaseError(f"scheme.name = '{name}' does not run on several MPI ranks yet ('fv' and "
+                    f"'sph-ale' do); run it without mpiexec")

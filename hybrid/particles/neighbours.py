@@ -8,7 +8,10 @@ particle i has a search radius R_i (= support * h_i). Two criteria:
 * ``symmetric``: j is a neighbour of i  iff  |x_i - x_j| < max(R_i, R_j)
 
 The result is a CSR list (``offsets`` (N+1,), ``index`` (nnz,)): the neighbours of i are
-``index[offsets[i]:offsets[i+1]]``; i itself is never listed. The unique pairs i < j of the
+``index[offsets[i]:offsets[i+1]]``, in ascending order; i itself is never listed. The order
+does not depend on the cell grid, on reused candidates or on which other particles are in
+the set: every sum over a particle's neighbours is taken in the order of their indices
+(an MPI rank holding a subset of the particles in global-id order sums as one process does). The unique pairs i < j of the
 symmetric list, with the displacement x_i - x_j (minimum image) and the distance, come from
 ``Neighbours.unique_pairs``; in gather mode their union over both directions is the same
 set, so pairs are always taken from a symmetric list.
@@ -402,6 +405,22 @@ def _filter_candidates(x, R, coff, cidx, period, mode, fill, offsets, counts, in
 
 
 @threaded(cache=True)
+def _sort_rows(offsets, index):
+    """Every row index[offsets[i]:offsets[i+1]] in ascending order (insertion sort: rows
+    hold tens of entries)."""
+    for i in prange(offsets.shape[0] - 1):
+        a = offsets[i]
+        b = offsets[i + 1]
+        for e in range(a + 1, b):
+            v = index[e]
+            k = e - 1
+            while k >= a and index[k] > v:
+                index[k + 1] = index[k]
+                k -= 1
+            index[k + 1] = v
+
+
+@threaded(cache=True)
 def _count_upper(offsets, index, cnt):
     for i in prange(offsets.shape[0] - 1):
         c = 0
@@ -554,6 +573,7 @@ def find_neighbours(x, radius, box: Box | None = None, mode="symmetric") -> Neig
     np.cumsum(counts, out=offsets[1:])
     index = np.empty(int(offsets[-1]), dtype=np.int64)
     _scan_cells(xs, Rs, order, ccs, start, nc, per, period, mid, True, offsets, counts, index)
+    _sort_rows(offsets, index)
     return Neighbours(offsets, index, mode, period, box)
 
 

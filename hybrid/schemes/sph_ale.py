@@ -894,6 +894,10 @@ class SPHALE(ParticleScheme):
     def restore_arrays(self, arrays, state):
         self._t = float(arrays["t"])
         self._pop = state
+        if "cfg/x" not in arrays:  # a checkpoint of an MPI run: caches rebuilt from the state
+            self._cfg = self._prim = self._pairs = self._images = self._upper = None
+            self._mu = None
+            return
         pairs = unprefixed("pairs/", arrays)
         if pairs:
             if self._pairs is None:
