@@ -5,7 +5,7 @@
     hybrid cases [--dir DIR]
     hybrid plot RUN_DIR
     hybrid bench [NAME ...]
-    mpiexec -n K hybrid bench --mpi [--size small] [--threads N]
+    mpiexec -n K hybrid bench --mpi [fv2d | sph_ale2d] [--size small] [--threads N]
     mpiexec -n K hybrid run CASE.toml ...   (finite-volume cases; the extra hybrid[mpi])
     hybrid validate [--quick] [--out DIR] [--only STUDY ...]
     hybrid --version
@@ -92,13 +92,15 @@ def cmd_bench(args) -> int:
     from hybrid.bench import run_benchmarks
 
     if args.mpi:
-        from hybrid.mpi.bench import bench_fv2d_mpi, report
+        from hybrid.mpi.bench import NAMES, bench_mpi, report
 
-        if args.names:
-            raise CaseError("bench --mpi runs the MPI finite-volume benchmark only; give no names")
-        r = bench_fv2d_mpi(repeats=args.repeats, size=args.size, threads=args.threads or 1)
-        if r is not None:
-            print(report(r), flush=True)
+        for name in args.names or ["fv2d"]:
+            if name not in NAMES:
+                raise CaseError(f"bench --mpi: benchmark '{name}' is unknown; choose one of: "
+                                f"{', '.join(NAMES)}")
+            r = bench_mpi(name, repeats=args.repeats, size=args.size, threads=args.threads or 1)
+            if r is not None:
+                print(report(r), flush=True)
         return 0
     run_benchmarks(args.names, repeats=args.repeats, size=args.size)
     return 0

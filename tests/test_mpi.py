@@ -41,7 +41,14 @@ MESH_CASES = {
     "channel_quads": ("channel_subsonic_fv.toml", ["time.max_steps=40", "mesh.element=quad",
                                                    "scheme.variables=characteristic"]),
     "sod_tets_3d": ("sod_fv_3d.toml", ["time.max_steps=12"]),
+    # particles: Eulerian SPH-ALE (fixed particles), Lagrangian (particles migrate between
+    # ranks), regularized transport with shifting (Kelvin-Helmholtz)
+    "sedov_particles": ("sedov_sph_ale_2d.toml", ["time.max_steps=15"]),
+    "sedov_lagrangian": ("sedov_sph_ale_2d.toml", ["time.max_steps=25",
+                                                   "scheme.transport=lagrangian"]),
+    "kh_particles": ("kelvin_helmholtz_sph_ale.toml", ["time.max_steps=40"]),
 }
+PARTICLE_CASES = ("sedov_particles", "sedov_lagrangian", "kh_particles")
 
 
 def hybrid_run(ranks, args, cwd, timeout=300):
@@ -58,13 +65,16 @@ def case_args(name, out):
 
 
 def assert_bitwise(a, b):
-    """Two checkpoints hold the same cells (global ids) with the same w U, bit for bit, after
-    the same time steps; the outflow (a sum over ranks) agrees to round-off."""
+    """Two checkpoints hold the same cells or particles (global ids) with the same w U (and
+    positions, smoothing lengths, ...), bit for bit, after the same time steps; the outflow
+    (a sum over ranks) agrees to round-off."""
     ca, cb = read_checkpoint(a), read_checkpoint(b)
     assert ca.step == cb.step and ca.time == cb.time
     assert np.array_equal(ca.dt, cb.dt)
     assert np.array_equal(ca.gid["points"], cb.gid["points"])
-    assert np.array_equal(ca.state["wU"], cb.state["wU"])
+    for key, rows in ca.rows.items():
+        if rows:
+            assert np.array_equal(ca.state[key], cb.state[key]), key
     scale = drift_scale(ca.state["wU"], 2)  # the run summary's scale of each total
     assert np.all(np.abs(ca.state["outflow"] - cb.state["outflow"]) <= 1e-13 * scale)
 
@@ -79,7 +89,7 @@ def serial_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("ranks", [2, 3])
-@pytest.mark.parametrize("name", list(MESH_CASES))
+@pytest.mark.parametrize("name", [n for n in MESH_CASES if n not in PARTICLE_CASES])
 def test_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
     p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
     assert p.returncode == 4, p.stderr
@@ -87,6 +97,42 @@ def test_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
     assert_bitwise(serial_runs / name / "checkpoint.h5", tmp_path / "run" / "checkpoint.h5")
     drift = json.loads((tmp_path / "run" / "summary.json").read_text())["drift"]
     assert max(drift.values()) <= 1e-12, drift
+
+
+@pytest.mark.parametrize("name,ranks", [("sedov_particles", 2), ("sedov_lagrangian", 3),
+                                        ("kh_particles", 4)])
+def test_particles_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
+    p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
+    assert p.returncode == 4, p.stderr
+    assert_bitwise(serial_runs / name / "checkpoint.h5", tmp_path / "run" / "checkpoint.h5")
+    drift = json.loads((tmp_path / "run" / "summary.json").read_text())["drift"]
+    assert max(drift.values()) <= 1e-12, drift
+
+
+def test_particles_restart_on_other_rank_counts(serial_runs, tmp_path):
+    """Kelvin-Helmholtz: 20 steps on 2 ranks, 10 more on 3, the last 10 on one process."""
+    out = tmp_path / "run"
+    steps = lambda n: ["--set", f"time.max_steps={n}"]  # noqa: E731
+    for ranks, n, args in ((2, 20, case_args("kh_particles", out)[:3]),
+                           (3, 30, ["--restart", str(out)]), (0, 40, ["--restart", str(out)])):
+        p = hybrid_run(ranks, args + steps(n), tmp_path)
+        assert p.returncode == 4, p.stderr
+    assert_bitwise(serial_runs / "kh_particles" / "checkpoint.h5", out / "checkpoint.h5")
+
+
+def test_particles_rebalance_as_they_move(tmp_path):
+    """Kelvin-Helmholtz to t = 0.5 on 4 oversubscribed ranks: the shear carries particles
+    across the ranks' boxes (migrations counted); the load imbalance, max / mean pair count
+    over ranks after every step, stays <= 1.1; conservation to round-off."""
+    args = [str(CASES / "kelvin_helmholtz_sph_ale.toml"), "--out", str(tmp_path / "run"),
+            "--set", "time.t_end=0.5", "--set", "output.snapshots=1"]
+    p = hybrid_run(4, args, tmp_path)
+    assert p.returncode == 0, p.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    d = summary["diagnostics"]
+    assert d["ranks"] == 4 and d["migrated"] > 1000, d
+    assert d["max_imbalance"] <= 1.1, d
+    assert max(summary["drift"].values()) <= 1e-12, summary["drift"]
 
 
 def test_four_oversubscribed_ranks(serial_runs, tmp_path):
@@ -176,12 +222,13 @@ def test_bench_breakdown(tmp_path):
     assert "speedup=" in p.stdout and "cluster_efficiency=" in p.stdout
 
 
-def test_particle_schemes_say_they_run_serially(tmp_path):
-    p = hybrid_run(2, [str(CASES / "sod_sph_ale_2d.toml"), "--out", str(tmp_path / "a")],
-                   tmp_path)
+@pytest.mark.parametrize("case", ["sod_sph_ale_2d.toml", "sod_hybrid.toml", "sod_fv.toml"])
+def test_unsupported_cases_say_they_run_serially(case, tmp_path):
+    """Particle cases with walls, open sides or variable h, hybrid and 1D cases: one line."""
+    p = hybrid_run(2, [str(CASES / case), "--out", str(tmp_path / "a")], tmp_path)
     assert p.returncode == 2
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("hybrid: error:")]
-    assert len(lines) == 1 and "MPI" in lines[0], p.stderr
+    assert len(lines) == 1 and ("MPI" in lines[0] or "mpiexec" in lines[0]), p.stderr
 
 
 def test_error_on_one_rank_ends_all(tmp_path):

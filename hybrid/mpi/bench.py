@@ -1,12 +1,13 @@
-"""``mpiexec -n K hybrid bench --mpi``: where the time of an MPI finite-volume step goes.
+"""``mpiexec -n K hybrid bench --mpi [fv2d | sph_ale2d]``: where the time of an MPI step goes.
 
-The 2D benchmark case (``hybrid.bench.fv2d_case``: ~200k periodic triangles, MUSCL + HLLC,
-SSP-RK2), one thread per rank unless told. Alternating, ``repeats`` times: (A) rank 0 alone
+The 2D benchmark cases (fv2d: ``hybrid.bench.fv2d_case``, ~200k periodic triangles, MUSCL +
+HLLC, SSP-RK2; sph_ale2d: 250k Lagrangian SPH-ALE particles), one thread per rank unless told. Alternating, ``repeats`` times: (A) rank 0 alone
 runs the serial scheme while the other ranks wait, (B) every rank runs its share; medians.
 Per rank, a step of (B) splits into
 
     compute    the rates on the rank's cells (``rhs``)
-    halo       packing, posting and unpacking the halo rows
+    halo       packing, posting and unpacking the halo rows (particles: and the migration
+               of particles to their new ranks between steps)
     wait       waiting for the neighbours' halo rows (``Waitall``) and for the slowest rank
                in the reductions (dt, the guard)
     other      the rest (stage combinations, primitives for dt, the guard's own pass)
@@ -48,72 +49,110 @@ def ping_pong(comm, sizes=(8, 1 << 20), repeats=200) -> dict:
 
 
 def _steps(scheme, state, integrator, steps, comm=None):
-    """Wall time of ``steps`` CFL steps (dt reduced as the run loop does)."""
+    """Wall time of ``steps`` CFL steps as the run loop makes them (dt reduced over ranks,
+    the guard, the between-steps hook: the particles' migration); the last state."""
     s = state
     t0 = time.perf_counter()
     for _ in range(steps):
-        dt = scheme.max_dt(s, 0.5)
+        dt = scheme.max_dt(s, 0.4)
         scheme.prepare_step(s, 0.0, dt)
         s = integrator(s, 0.0, dt, scheme.rhs, scheme.after_stage)
         scheme.unphysical(s)
-    return time.perf_counter() - t0
+        s = scheme.between_steps(s, 0.0)
+    return time.perf_counter() - t0, s
 
 
-def bench_fv2d_mpi(repeats=5, size="full", steps=5, threads=1):
-    """The breakdown above; rank 0 returns the figures (other ranks: None)."""
+def _case(name, size):
+    """The case of benchmark ``name``: fv2d (``hybrid.bench.fv2d_case``) or sph_ale2d (the
+    isentropic vortex on a periodic 500^2 lattice, Lagrangian SPH-ALE, h = 1.3 dx, SSP-RK2,
+    as ``hybrid bench sph_ale2d``; 'small': 100^2)."""
+    from hybrid.bench import _sph_case, fv2d_case
+
+    if name == "fv2d":
+        return fv2d_case(size, "ssp_rk2")
+    n = 500 if size == "full" else 100
+    case = _sph_case({"bounds": [[0, 10], [0, 10]], "count": [n, n], "periodic": ["x", "y"],
+                      "h_over_dx": 1.3}, {"name": "sph-ale", "transport": "lagrangian",
+                                           "order": 2}, {"type": "isentropic_vortex"})
+    case["time"]["integrator"] = "ssp_rk2"
+    return case
+
+
+NAMES = ("fv2d", "sph_ale2d")
+
+
+def bench_mpi(name="fv2d", repeats=5, size="full", steps=5, threads=1):
+    """The breakdown above for benchmark ``name`` (``NAMES``); rank 0 returns the figures
+    (other ranks: None)."""
     from numba import set_num_threads
 
-    from hybrid.bench import fv2d_case
     from hybrid.mpi.comm import world
     from hybrid.run import build
     from hybrid.time import get_integrator
 
     comm = world()
     set_num_threads(threads)
-    case = fv2d_case(size, "ssp_rk2")
+    case = _case(name, size)
     integrator = get_integrator("ssp_rk2")
     _, scheme, state, _ = build(case, comm)
     serial = build(case)[1:3] if comm.root else None
-    _steps(scheme, state, integrator, 1)  # JIT warm-up
+    state = _steps(scheme, state, integrator, 1)[1]  # JIT warm-up
     if serial is not None:
-        _steps(*serial, integrator, 1)
+        serial = (serial[0], _steps(*serial, integrator, 1)[1])
     link = ping_pong(comm)
     t_serial, t_par, parts = [], [], []
+    particles = name == "sph_ale2d"
     for _ in range(repeats):
         comm.barrier()
         if serial is not None and comm.size > 1:
-            t_serial.append(_steps(*serial, integrator, steps) / steps)
+            t, s1 = _steps(*serial, integrator, steps)
+            t_serial.append(t / steps)
+            serial = (serial[0], s1)
         comm.barrier()
         if comm.size > 1:
-            h, c = scheme.halo, comm
-            h.seconds = h.wait_seconds = c.reduce_seconds = scheme.compute_seconds = 0.0
+            c = comm
+            c.reduce_seconds = scheme.compute_seconds = 0.0
+            if particles:
+                scheme.migrate_seconds = 0.0
+            h = scheme.halo
+            h.seconds = h.wait_seconds = 0.0
             h.bytes = h.messages = h.exchanges = 0
-        wall = _steps(scheme, state, integrator, steps) / steps
+        wall, state = _steps(scheme, state, integrator, steps)
+        wall /= steps
         t_par.append(wall)
         if comm.size > 1:
+            h = scheme.halo  # (particles: the plan of the last step)
             parts.append({"step": wall, "compute": scheme.compute_seconds / steps,
-                          "halo": (h.seconds - h.wait_seconds) / steps,
+                          "halo": (h.seconds - h.wait_seconds) / steps
+                          + (scheme.migrate_seconds / steps if particles else 0.0),
                           "wait": (h.wait_seconds + c.reduce_seconds) / steps})
     mine = {"rank": comm.rank, "step": statistics.median(t_par)}
     if comm.size > 1:
         for k in ("compute", "halo", "wait"):
             mine[k] = statistics.median(p[k] for p in parts)
         mine["other"] = mine["step"] - mine["compute"] - mine["halo"] - mine["wait"]
-        mine.update(owned=scheme.n_owned, halo_cells=int(scheme.mesh.n_cells - scheme.n_owned),
+        if particles:
+            n_own = int(scheme.owned.sum())
+            n_halo = int((~scheme.owned).sum())
+        else:
+            n_own, n_halo = scheme.n_owned, int(scheme.mesh.n_cells - scheme.n_owned)
+        mine.update(owned=n_own, halo_cells=n_halo,
                     bytes_per_exchange=h.bytes / max(h.exchanges, 1),
                     messages_per_exchange=h.messages / max(h.exchanges, 1))
     ranks = comm.gather(mine)
     if not comm.root:
         return None
-    cells = int(sum(r.get("owned", scheme.mesh.n_cells) for r in ranks))
-    out = {"benchmark": "fv2d_mpi", "cells": cells, "ranks": comm.size, "threads": threads,
+    cells = int(sum(r["owned"] for r in ranks)) if comm.size > 1 else int(
+        scheme.extensive(state).shape[0])
+    out = {"benchmark": f"{name}_mpi", "points": cells, "ranks": comm.size, "threads": threads,
            "seconds_per_step": max(r["step"] for r in ranks), "per_rank": ranks, **link}
     if comm.size > 1:
         out["serial_seconds_per_step"] = statistics.median(t_serial)
         out["speedup"] = out["serial_seconds_per_step"] / out["seconds_per_step"]
         out["halo_and_wait_share"] = max((r["halo"] + r["wait"]) / r["step"] for r in ranks)
-        out["cpu_seconds_per_cell_step"] = out["serial_seconds_per_step"] / cells
-        out["model"] = cost_model(out)
+        out["seconds_per_point_step"] = out["serial_seconds_per_step"] / cells
+        if name == "fv2d":  # the model of the finite volumes' halo (docs/mpi.md)
+            out["model"] = cost_model(out)
     return out
 
 
@@ -134,7 +173,7 @@ def cost_model(m: dict, points=1e8, ranks=1e3, stages=2, reductions=3, neighbour
     rs = [r for r in m["per_rank"] if r.get("halo_cells")]
     c_h = statistics.median(r["halo_cells"] / math.sqrt(r["owned"]) for r in rs)
     b_h = statistics.median(r["bytes_per_exchange"] / r["halo_cells"] for r in rs)
-    t_c = m["cpu_seconds_per_cell_step"]
+    t_c = m["seconds_per_point_step"]
     n_h = c_h * math.sqrt(n)
 
     def comm_time(a, B):

@@ -75,6 +75,7 @@ class DistributedSPHALE(SPHALE):
         self.migrated = 0  # particles that moved to another rank's box (this rank's)
         self.imbalance = []  # (step time, max / mean pair count) after every step
         self.compute_seconds = 0.0
+        self.migrate_seconds = 0.0  # in ``_share`` (sending particles to their new ranks)
 
     # -- the rank's particle set ------------------------------------------------------------
     def _domain(self):
@@ -97,6 +98,9 @@ class DistributedSPHALE(SPHALE):
         ``state`` (or of the whole state): each goes to the rank whose box holds it and to
         every rank within ``width`` of it; the received rows, sorted by global id, are this
         rank's new state, and ``self.owned`` marks the ones its box holds."""
+        import time
+
+        t0 = time.perf_counter()
         keys = per_particle_keys(state)
         xw = self.box.wrap(state["x"][owned_rows])
         owner = box_owner(xw, self.boxes)
@@ -115,8 +119,12 @@ class DistributedSPHALE(SPHALE):
         halo_rows = np.flatnonzero(~self.owned)
         self.halo = HaloPlan.of_rows(self.comm, new["gid"], np.flatnonzero(self.owned),
                                      halo_rows, mine[halo_rows])
-        self._cfg = self._prim = self._pairs = self._images = None
+        same = self._pop is not None and np.array_equal(self._pop["gid"], new["gid"])
+        self._cfg = self._prim = None
+        if not same:  # other particles in the rows: the neighbour candidates go
+            self._pairs = self._images = None
         self._pop = new
+        self.migrate_seconds += time.perf_counter() - t0
         return new
 
     def _localize(self, whole):
