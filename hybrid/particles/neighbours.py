@@ -8,10 +8,11 @@ particle i has a search radius R_i (= support * h_i). Two criteria:
 * ``symmetric``: j is a neighbour of i  iff  |x_i - x_j| < max(R_i, R_j)
 
 The result is a CSR list (``offsets`` (N+1,), ``index`` (nnz,)): the neighbours of i are
-``index[offsets[i]:offsets[i+1]]``, in ascending order; i itself is never listed. The order
-does not depend on the cell grid, on reused candidates or on which other particles are in
-the set: every sum over a particle's neighbours is taken in the order of their indices
-(an MPI rank holding a subset of the particles in global-id order sums as one process does). The unique pairs i < j of the
+``index[offsets[i]:offsets[i+1]]``, in the order of the cell scan, or with ``ordered`` in
+ascending order; i itself is never listed. The ascending order does not depend on the cell
+grid, on reused candidates or on which other particles are in the set: every sum over a
+particle's neighbours is then taken in the order of their indices (an MPI rank holding a
+subset of the particles in global-id order sums as one process does). The unique pairs i < j of the
 symmetric list, with the displacement x_i - x_j (minimum image) and the distance, come from
 ``Neighbours.unique_pairs``; in gather mode their union over both directions is the same
 set, so pairs are always taken from a symmetric list.
@@ -537,12 +538,13 @@ def _grid(x, Rmax, box, max_cells):
     return lo, cs, nc, per
 
 
-def find_neighbours(x, radius, box: Box | None = None, mode="symmetric") -> Neighbours:
+def find_neighbours(x, radius, box: Box | None = None, mode="symmetric",
+                    ordered=False) -> Neighbours:
     """Neighbour lists by cell linked list (seed §2.4).
 
     x (N, dim) positions; radius scalar or (N,) search radii R_i (support * h_i);
     box: periodic axes (None: open space); mode 'gather' (|x_i-x_j| < R_i) or
-    'symmetric' (|x_i-x_j| < max(R_i, R_j)).
+    'symmetric' (|x_i-x_j| < max(R_i, R_j)); ``ordered``: every row in ascending order.
     """
     x = _as_coords(x)
     n, dim = x.shape
@@ -573,7 +575,8 @@ def find_neighbours(x, radius, box: Box | None = None, mode="symmetric") -> Neig
     np.cumsum(counts, out=offsets[1:])
     index = np.empty(int(offsets[-1]), dtype=np.int64)
     _scan_cells(xs, Rs, order, ccs, start, nc, per, period, mid, True, offsets, counts, index)
-    _sort_rows(offsets, index)
+    if ordered:
+        _sort_rows(offsets, index)
     return Neighbours(offsets, index, mode, period, box)
 
 
@@ -816,9 +819,10 @@ class ReusedPairList:
 
     LEVELS = 5
 
-    def __init__(self, skin, box):
+    def __init__(self, skin, box, ordered=False):
         self.skin = float(skin)
         self.box = box
+        self.ordered = bool(ordered)  # candidate rows (hence every list) in ascending order
         self.n_builds = 0
         self.n_reuses = 0
         self._cand = None
@@ -826,7 +830,8 @@ class ReusedPairList:
         self._pool = {}
 
     def _build(self, x, R):
-        self._cand = find_neighbours(x, (1.0 + self.skin) * R, self.box, "symmetric")
+        self._cand = find_neighbours(x, (1.0 + self.skin) * R, self.box, "symmetric",
+                                     self.ordered)
         self._reference(x, R)
         self.n_builds += 1
 

@@ -103,6 +103,7 @@ class Hybrid(Scheme):
         # gather volumes (1 / sum_j W_ij) fall short of dx^d by a constant factor (0.35% in
         # 1D at h = 1.3 dx) and a wave crossing both regions drifts in phase by that deficit
         self.particles.tiled_volume = float(np.prod(np.diff(self.particles.bounds, axis=1)))
+        self.particles.ordered = False  # the cell-scan order (``SPHALE.ordered``)
         case["scheme"]["particles"]["transport"] = parts_case["scheme"]["transport"]
         if self.cells.hancock:
             raise CaseError("time.integrator = 'hancock' is not available for hybrid runs (use "

@@ -699,6 +699,13 @@ class SPHALE(ParticleScheme):
         #: One factor scales every gather volume; the scheme's U = wU / w is unchanged by it
         #: (w, the pair vectors A_ij and w U all scale alike), the stored measure is not.
         self.tiled_volume = None
+        #: neighbour lists in ascending index order (``hybrid.particles.neighbours``): the
+        #: sums over a particle's neighbours then do not depend on the cell grid, on reused
+        #: candidates or on the other particles of the set (MPI ranks sum as one process). A
+        #: hybrid run keeps the cell-scan order: on a lattice its sums cancel a uniform flow's
+        #: round-off exactly at the interface, where in index order that round-off grows (to
+        #: 2e-7 in 1000 steps of the 2D free stream: the interface's instability, open)
+        self.ordered = True
 
     @classmethod
     def from_case(cls, case, law):
@@ -809,7 +816,7 @@ class SPHALE(ParticleScheme):
             self._upper = None
         else:
             if self._pairs is None:
-                self._pairs = ReusedPairList(self.verlet.skin, self.box)
+                self._pairs = ReusedPairList(self.verlet.skin, self.box, self.ordered)
             nb, ksum, upper = self._pairs.get(x_all, support * h_all, h_all, self.kernel.kid)
             wg = 1.0 / ksum
         if self.tiled_volume is not None:  # one factor: the fluid volumes tile the region
@@ -901,7 +908,7 @@ class SPHALE(ParticleScheme):
         pairs = unprefixed("pairs/", arrays)
         if pairs:
             if self._pairs is None:
-                self._pairs = ReusedPairList(self.verlet.skin, self.box)
+                self._pairs = ReusedPairList(self.verlet.skin, self.box, self.ordered)
             self._pairs.restore_arrays(pairs)
         if "images/src" in arrays:
             self._images = (state["gid"], arrays["images/src"], arrays["images/walls"],
