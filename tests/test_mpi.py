@@ -1,5 +1,5 @@
 """MPI runs (``mpiexec -n K hybrid run``) give the serial answer: every field bit for bit on
-2 and 3 ranks (and on 4 oversubscribed ranks), conservation to round-off across ranks,
+2 and 3 ranks (and on 4 and 8 oversubscribed ranks), conservation to round-off across ranks,
 restart from any rank count to any other, one PVTU of per-rank pieces per snapshot, one-line
 errors (and an error on one rank ends all ranks, no hang).
 
@@ -135,11 +135,13 @@ def test_particles_rebalance_as_they_move(tmp_path):
     assert max(summary["drift"].values()) <= 1e-12, summary["drift"]
 
 
-def test_four_oversubscribed_ranks(serial_runs, tmp_path):
-    p = hybrid_run(4, case_args("vortex_periodic", tmp_path / "run"), tmp_path)
+@pytest.mark.parametrize("name,ranks", [("vortex_periodic", 4), ("vortex_periodic", 8),
+                                        ("kh_particles", 8)])
+def test_oversubscribed_ranks(name, ranks, serial_runs, tmp_path):
+    """4 and 8 ranks on this 2-core machine: still the serial answer, bit for bit."""
+    p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
     assert p.returncode == 4, p.stderr
-    assert_bitwise(serial_runs / "vortex_periodic" / "checkpoint.h5",
-                   tmp_path / "run" / "checkpoint.h5")
+    assert_bitwise(serial_runs / name / "checkpoint.h5", tmp_path / "run" / "checkpoint.h5")
 
 
 def test_conservation_over_many_steps_across_ranks(tmp_path):
