@@ -233,6 +233,21 @@ def test_unsupported_cases_say_they_run_serially(case, tmp_path):
     assert len(lines) == 1 and ("MPI" in lines[0] or "mpiexec" in lines[0]), p.stderr
 
 
+def test_guard_names_the_serial_cell(tmp_path):
+    """A fixed dt far too large: on 2 ranks the guard stops after the same step as the serial
+    run, naming the same cell, position and value, once (exit 3), and the offending state is
+    a PVTU of both pieces."""
+    args = lambda out: [str(CASES / "sod_fv_2d.toml"), "--out", str(tmp_path / out),  # noqa: E731
+                        "--set", "time.dt=0.01"]
+    p1, p2 = hybrid_run(0, args("serial"), tmp_path), hybrid_run(2, args("mpi"), tmp_path)
+    assert p1.returncode == p2.returncode == 3, p2.stderr
+    line = lambda p: [ln for ln in p.stderr.splitlines() if ln.startswith("hybrid: error:")]  # noqa: E731
+    assert len(line(p2)) == 1
+    assert line(p2)[0].split(";")[0] == line(p1)[0].split(";")[0]  # time, step, cell, value
+    pvtu = tmp_path / "mpi" / "unphysical_00001.pvtu"
+    assert pvtu.exists() and len(list(pvtu.parent.glob("unphysical_00001.r*.vtu"))) == 2
+
+
 def test_error_on_one_rank_ends_all(tmp_path):
     """Rank 1 cannot write its piece of the third snapshot (a folder is in the way): it
     says so in one line and MPI_Abort ends every rank (exit code 2), no hang."""
