@@ -1,4 +1,4 @@
-"""SPH-ALE (issue #4): kernels against references, conservation for any transport field,
+"""SPH-ALE: kernels against references, conservation for any transport field,
 free stream, Sod and acoustic convergence, FV comparison; Sedov, Gresho and KH are slow.
 
 The figures are computed by ``hybrid.studies.sph_ale`` (``python -m hybrid.studies.sph_ale``).
