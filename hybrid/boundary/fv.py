@@ -28,7 +28,7 @@ def boundary_arrays(case_boundary: dict, btag: np.ndarray, tag_names: dict, law,
                             f"its boundaries are: {', '.join(sorted(tag_names)) or '(none)'}")
     nb = btag.shape[0]
     btype = np.zeros(nb, dtype=np.int64)
-    data = np.zeros((nb, law.nvar + 1))
+    data = np.zeros((nb, law.nvar + 2))
     for tag, code in tag_names.items():
         spec = condition(case_boundary, tag)
         mask = btag == code

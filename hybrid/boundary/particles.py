@@ -79,7 +79,7 @@ class ParticleBoundaries:
             raise CaseError(f"boundary: {e}") from None
         for s in self.sides:
             if s.code == 2 or s.code == 3:  # inflow, characteristic: the state must be physical
-                if not (s.data[0] > 0 and s.data[-1] > 0):
+                if not (s.data[0] > 0 and s.data[dim + 1] > 0):  # rho, v (dim), p
                     raise CaseError(f"boundary.{s.tag}: the state needs rho > 0 and p > 0")
         self._case = case
         self._ds = ds

@@ -12,6 +12,10 @@ as a table; ``default`` applies to every boundary not listed:
                                   entering from the far-field state, entropy and tangential
                                   velocity from the upwind side (subsonic inflow and outflow,
                                   non-reflecting for waves along the normal)
+    {type = "nonreflecting", rho, velocity, p, sigma, length}   subsonic outlet (NSCBC): the
+                                  inside state, its incoming wave set from the cell's gradients
+                                  with the transverse terms and a relaxation sigma towards p
+                                  over the domain length (finite volumes only)
     periodic                      paired with the opposite side of its axis (both sides)
 
 Finite volumes apply the condition through a ghost state on each boundary face; particles
@@ -23,12 +27,12 @@ a particle domain gives its shape (``shape`` = circle | sphere | box | polygon |
 from __future__ import annotations
 
 from hybrid.errors import CaseError
-from hybrid.io.params import NUMBER, VECTOR, Param, fill_section, positive
+from hybrid.io.params import NUMBER, VECTOR, Param, fill_section, nonnegative, positive
 
 SIDES = ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
 AXES = {"x": 0, "y": 1, "z": 2}
 NAMED = ("transmissive", "wall", "periodic")
-TABLES = ("wall", "inflow", "characteristic")
+TABLES = ("wall", "inflow", "characteristic", "nonreflecting")
 
 _STATE = {
     "rho": Param(None, NUMBER, "density", positive),
@@ -61,6 +65,12 @@ PARAMS = {
                                            "reflects what leaves with a transverse structure, such as "
                                            "a vortex), 0 reflects nothing and anchors nothing",
                                            lambda v: None if 0.0 <= v <= 1.0 else "must be in [0, 1]")},
+    "nonreflecting": {"type": Param("nonreflecting", str), **_STATE,
+                      "sigma": Param(0.25, NUMBER, "relaxation sigma of the pressure towards p in the "
+                                     "incoming wave, K = sigma (1 - M^2) c / length (0: none, the "
+                                     "mean pressure is left free)", nonnegative),
+                      "length": Param(None, NUMBER, "the domain's length L along the outlet's "
+                                      "normal, in K", positive)},
 }
 
 
@@ -75,7 +85,7 @@ def resolve_boundary(given) -> dict:
             if spec not in NAMED:
                 raise CaseError(f"{where}: '{spec}' is not a boundary condition; choose one of: "
                                 f"{', '.join(NAMED)}, or a table {{type = 'inflow' | "
-                                "'characteristic', rho, velocity, p}")
+                                "'characteristic' | 'nonreflecting', rho, velocity, p}")
             out[tag] = spec
         elif isinstance(spec, dict):
             kind = spec.get("type")

@@ -20,15 +20,25 @@ condition's data D (a row of nvar numbers):
                     field; supersonic: W_g = W (u_n >= c) or D (u_n <= -c).
                   (the classical far-field condition; Blazek, Computational Fluid Dynamics,
                   2015, section 8.3; non-reflecting for linear waves along n)
+  NONREFLECTING   subsonic outlet D = (rho_inf, v_inf, p_inf, sigma / L, delta): the inside
+                  state with the incoming acoustic wave w- = p - rho c u_n changed by delta,
+                    p_g = p + delta/2,  u_n,g = u_n - delta/(2 rho c),  rho_g = rho + delta/(2 c^2)
+                  (w+ = p + rho c u_n, entropy and tangential velocity those of the inside, also
+                  where the flow turns back in); supersonic: W_g = W (u_n >= c) or D (u_n <= -c).
+                  delta (``nonreflecting_increments``, set by the finite volumes each stage from
+                  the inside cell's gradients) makes the incoming wave amplitude that of the
+                  3D NSCBC, L_in = K (p - p_inf) - (1 - beta) T (Poinsot & Lele 1992; Yoo & Im
+                  2007; Lodato, Domingo & Vervisch 2008), with K = sigma (1 - M_n^2) c / L, T the
+                  transverse terms and beta the local convection fraction (below)
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-TRANSMISSIVE, WALL, INFLOW, CHARACTERISTIC, COUPLED = 0, 1, 2, 3, 4
+TRANSMISSIVE, WALL, INFLOW, CHARACTERISTIC, COUPLED, NONREFLECTING = 0, 1, 2, 3, 4, 5
 CODES = {"transmissive": TRANSMISSIVE, "wall": WALL, "inflow": INFLOW,
-         "characteristic": CHARACTERISTIC, "coupled": COUPLED}
+         "characteristic": CHARACTERISTIC, "coupled": COUPLED, "nonreflecting": NONREFLECTING}
 
 
 @njit(cache=True, inline="always")
@@ -56,6 +66,9 @@ def ghost_state_row(W_in, r, bA, k, btype, W_data, out, o, gamma):
             vn += (W_in[r, 1 + d] - W_data[k, 1 + d]) * bA[k, d] / area
         for d in range(dim):
             out[o, 1 + d] = W_in[r, 1 + d] - 2.0 * vn * bA[k, d] / area
+        return
+    if t == NONREFLECTING:
+        nonreflecting_row(W_in, r, bA, k, W_data, out, o, gamma, area)
         return
     # CHARACTERISTIC
     rho = W_in[r, 0]
@@ -96,6 +109,89 @@ def ghost_state_row(W_in, r, bA, k, btype, W_data, out, o, gamma):
     out[o, nvar - 1] = rb * cb * cb / gamma
 
 
+@njit(cache=True, inline="always")
+def nonreflecting_row(W_in, r, bA, k, W_data, out, o, gamma, area):
+    """out[o] (holding W_in[r]) <- the NONREFLECTING ghost: the incoming wave changed by
+    delta = W_data[k, nvar + 1], bounded below by -p (so that p_g >= p / 2, rho_g > 0)."""
+    nvar = W_in.shape[1]
+    dim = bA.shape[1]
+    rho = W_in[r, 0]
+    p = W_in[r, nvar - 1]
+    un = 0.0
+    for d in range(dim):
+        un += W_in[r, 1 + d] * bA[k, d] / area
+    c = np.sqrt(gamma * p / rho)
+    if un >= c:
+        return
+    if un <= -c:
+        for v in range(nvar):
+            out[o, v] = W_data[k, v]
+        return
+    delta = max(W_data[k, nvar + 1], -p)
+    out[o, 0] = rho + 0.5 * delta / (c * c)
+    for d in range(dim):
+        out[o, 1 + d] = W_in[r, 1 + d] - 0.5 * delta / (rho * c) * bA[k, d] / area
+    out[o, nvar - 1] = p + 0.5 * delta
+
+
+@njit(cache=True)
+def nonreflecting_increments(W, G, bcell, bA, depth, btype, W_data, gamma):
+    """W_data[k, nvar + 1] <- delta of every NONREFLECTING face k, from its inside cell's
+    state W[bcell[k]] and limited gradients G[bcell[k]] (n, nvar, dim):
+
+      delta = h (dn_target - dn_inside),    h = depth[k] = |cell| / |face|,
+      dn_inside = n . grad p - rho c n . grad u_n          (the cell's d w- / dn)
+      dn_target = T / (U + c - u_n) - (sigma/L) (1 + u_n/c) (p - p_inf)
+
+    with U = v_inf . n the convection speed, v_t = v - u_n n and the transverse terms
+    T = v_t . grad p + rho c^2 div_t v - rho c v_t . grad u_n (div_t v = div v - n . grad u_n).
+    So the face sees the incoming amplitude L_in = (u_n - c) dn_target
+    = K (p - p_inf) - (1 - beta) T, K = sigma (1 - M_n^2) c / L, beta = U / (U + c - u_n)
+    (= M at u_n = U: the fraction of T that a pattern convected at U carries through the
+    boundary; Yoo & Im 2007, Lodato et al. 2008 take beta = M). Zero outside (-c, c)."""
+    nvar = W.shape[1]
+    dim = bA.shape[1]
+    for k in range(bcell.shape[0]):
+        if btype[k] != NONREFLECTING:
+            continue
+        i = bcell[k]
+        area = 0.0
+        for d in range(dim):
+            area += bA[k, d] * bA[k, d]
+        area = np.sqrt(area)
+        rho = W[i, 0]
+        p = W[i, nvar - 1]
+        c = np.sqrt(gamma * p / rho)
+        un = 0.0
+        U = 0.0
+        for d in range(dim):
+            un += W[i, 1 + d] * bA[k, d] / area
+            U += W_data[k, 1 + d] * bA[k, d] / area
+        if not (-c < un < c):
+            W_data[k, nvar + 1] = 0.0
+            continue
+        dn_p = 0.0
+        dn_un = 0.0  # n . grad u_n
+        div = 0.0
+        vt_p = 0.0   # v_t . grad p
+        vt_un = 0.0  # v_t . grad u_n
+        for a in range(dim):
+            n_a = bA[k, a] / area
+            vt_a = W[i, 1 + a] - un * n_a
+            g_un = 0.0
+            for d in range(dim):
+                g_un += bA[k, d] / area * G[i, 1 + d, a]
+            dn_p += n_a * G[i, nvar - 1, a]
+            dn_un += n_a * g_un
+            div += G[i, 1 + a, a]
+            vt_p += vt_a * G[i, nvar - 1, a]
+            vt_un += vt_a * g_un
+        T = vt_p + rho * c * c * (div - dn_un) - rho * c * vt_un
+        target = (T / (max(U, 0.0) + c - un)
+                  - W_data[k, nvar] * (1.0 + un / c) * (p - W_data[k, nvar - 1]))
+        W_data[k, nvar + 1] = depth[k] * (target - (dn_p - rho * c * dn_un))
+
+
 @njit(cache=True)
 def ghost_states(W_in, bA, btype, W_data, gamma, out):
     """out[k] <- the outside state of boundary k for the inside state W_in[k]."""
@@ -104,15 +200,17 @@ def ghost_states(W_in, bA, btype, W_data, gamma, out):
 
 
 def condition_row(spec, law) -> tuple[int, np.ndarray]:
-    """(type code, data row (nvar + 1,)) of a resolved [boundary] entry
-    (``hybrid.boundary.spec``): the outside state or wall velocity, and the relaxation kappa
-    of a characteristic condition in the last entry."""
+    """(type code, data row (nvar + 2,)) of a resolved [boundary] entry
+    (``hybrid.boundary.spec``): the outside state or wall velocity, then the relaxation kappa
+    of a characteristic condition or sigma / L of a nonreflecting one, then the incoming-wave
+    increment of a nonreflecting face (0 here; ``nonreflecting_increments`` sets it)."""
     from hybrid.boundary.spec import kind
 
     name = kind(spec)
-    row = np.zeros(law.nvar + 1)
-    row[-1] = 1.0
-    if name in ("inflow", "characteristic", "wall") and isinstance(spec, dict):
+    nvar = law.nvar
+    row = np.zeros(nvar + 2)
+    row[nvar] = 1.0
+    if name in ("inflow", "characteristic", "nonreflecting", "wall") and isinstance(spec, dict):
         vel = np.atleast_1d(np.asarray(spec["velocity"], dtype=float))
         if vel.size > law.dim:
             raise ValueError(f"velocity {vel.tolist()} has more than {law.dim} components")
@@ -121,5 +219,7 @@ def condition_row(spec, law) -> tuple[int, np.ndarray]:
             row[0] = spec["rho"]
             row[law.nvar - 1] = spec["p"]
         if name == "characteristic":
-            row[-1] = spec["relaxation"]
+            row[nvar] = spec["relaxation"]
+        if name == "nonreflecting":
+            row[nvar] = spec["sigma"] / spec["length"]
     return CODES[name], row

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit, prange
 
 from hybrid.boundary.fv import COUPLED, boundary_arrays, ghost_states
+from hybrid.boundary.states import NONREFLECTING, nonreflecting_increments
 from hybrid.boundary.spec import periodic_axes
 from hybrid.errors import CaseError
 from hybrid.fluxes import get_flux
@@ -194,7 +195,14 @@ class FiniteVolume(Scheme):
         self.s_bfaces = np.zeros(nb)
         self.geometry = fv_fused.face_geometry(mesh)
         self.flux_registered = flux_name(flux)
-        self.line = self._line_work() if mesh.dim == 1 and law.name == "euler" else None
+        # nonreflecting faces: their cells' depth |cell| / |face| (``nonreflecting_increments``)
+        self.nonreflecting = nb_faces_of(self.btype, NONREFLECTING)
+        if self.nonreflecting.size and law.name != "euler":
+            raise CaseError(f"boundary: 'nonreflecting' needs the Euler equations (physics "
+                            f"'{law.name}' has no acoustic waves here)")
+        self.depth = mesh.volumes[mesh.bcell] / np.linalg.norm(mesh.bA, axis=1)
+        self.line = (self._line_work() if mesh.dim == 1 and law.name == "euler"
+                     and not self.nonreflecting.size else None)
         if order == 2 or self.line is not None:
             self.ls = rec.least_squares_setup(mesh)
         self.positive = np.array([0, law.nvar - 1], dtype=np.int64)
@@ -252,13 +260,14 @@ class FiniteVolume(Scheme):
         general reconstruction path of ``reference_rhs``)."""
         f = self.mesh.faces
         if self.order == 1:
+            self.set_incoming_waves(W, np.zeros((W.shape[0], W.shape[1], self.law.dim)))
             return W[f.i], W[f.j], W[self.mesh.bcell]
         if self.characteristic:  # the limited gradients of the characteristic components
             G, Wp = self._muscl(W, 0.5 * self.dt, self.hancock)
+            self.set_incoming_waves(Wp, G)
             fs = rec.face_values(self.ls, Wp, G)
             return fs.WL, fs.WR, fs.WB
-        ghosts = np.empty((self.mesh.bcell.shape[0], W.shape[1]))
-        ghost_states(W[self.mesh.bcell], self.mesh.bA, self.btype, self.W_inflow, self.params[0], ghosts)
+        ghosts = self.gradient_ghosts(W)
         grad = rec.ls_gradient(self.ls, W, ghosts)
         alpha = rec.limiter_factors(self.limiter, self.ls, W, ghosts, grad)
         if self.hancock:
@@ -266,8 +275,33 @@ class FiniteVolume(Scheme):
             primitive_time_derivative(W, grad * alpha[:, :, None], self.params, 0.5 * self.dt, Wp,
                                       np.zeros((0, self.law.dim)))
             W = Wp
+        self.set_incoming_waves(W, grad * alpha[:, :, None])
         fs = rec.face_values(self.ls, W, grad, alpha)
         return fs.WL, fs.WR, fs.WB
+
+    def gradient_ghosts(self, W):
+        """The ghost states that the cells' gradients and limiters see: the conditions' outside
+        states of the cell values, except on nonreflecting faces, where the ghost is the
+        inside cell's value extrapolated linearly to the ghost point, W_i + d . grad W_i
+        (grad W_i: the least-squares gradient with the ghost W_i itself), so that the
+        outgoing waves reach the face with their slope."""
+        bc = self.mesh.bcell
+        Wg = np.empty((bc.shape[0], W.shape[1]))
+        ghost_states(W[bc], self.mesh.bA, self.btype, self.W_inflow, self.params[0], Wg)
+        nr = self.nonreflecting
+        if nr.size:
+            Wg[nr] = W[bc[nr]]
+            G1 = rec.ls_gradient(self.ls, W, Wg)
+            d = self.ls.ghost_x[nr] - self.mesh.centroids[bc[nr]]
+            Wg[nr] = W[bc[nr]] + np.einsum("kvd,kd->kv", G1[bc[nr]], d)
+        return Wg
+
+    def set_incoming_waves(self, W, G):
+        """The incoming-wave increments of the nonreflecting faces from the cell states W and
+        their limited gradients G (``nonreflecting_increments``; they sit in W_inflow)."""
+        if self.nonreflecting.size:
+            nonreflecting_increments(W, G, self.mesh.bcell, self.mesh.bA, self.depth, self.btype,
+                                     self.W_inflow, self.params[0])
 
     def reference_rhs(self, state, t):
         """``rhs`` through the general pieces: ``reconstruction.face_values`` and the
@@ -298,8 +332,7 @@ class FiniteVolume(Scheme):
         half_dt ahead (``fv_fused.limited_gradients``)."""
         n, nvar = W.shape
         G = np.empty((n, nvar, self.law.dim))
-        Wg = np.empty((self.mesh.bcell.shape[0], nvar))
-        ghost_states(W[self.mesh.bcell], self.mesh.bA, self.btype, self.W_inflow, self.params[0], Wg)
+        Wg = self.gradient_ghosts(W)
         st = self.ls
         kind, bounded, geo, eps2 = rec.limiter_arrays(self.limiter, st)
         Wp = np.empty_like(W)
@@ -327,6 +360,7 @@ class FiniteVolume(Scheme):
         else:  # first order: zero gradients, cell values on the faces
             G = self.zero_gradients
             Wp = W
+        self.set_incoming_waves(Wp, G)
         g = self.geometry
         F = np.empty((g.fi.shape[0] + g.bcell.shape[0], nvar))
         fv_fused.FACE_FLUXES[self.flux_registered](

@@ -119,7 +119,9 @@ def limited_gradients(kind, bounded, characteristic, offsets, nbr, wd, Minv, geo
 @njit(cache=True, inline="always")
 def _face_fluxes(flux, args):
     """F[f] <- |A_f| flux(n_f, W_L, W_R; 0) on interior faces, F[nf + b] <- the flux of
-    boundary face b against the ghost of its reconstructed inside state. Arguments in
+    boundary face b against the ghost of its reconstructed inside state (a nonreflecting
+    face's ghost takes the incoming-wave increment that ``FiniteVolume.set_incoming_waves``
+    put in W_inflow this stage). Arguments in
     tuples: args = (faces, boundary, states, F), faces = (fi, fj, n, area, rL, rR),
     boundary = (bcell, bA, bn, barea, rB, btype, W_inflow), states = (Wp, G, positive,
     params, bounds), the faces k (interior, then boundary) in row blocks

@@ -34,6 +34,8 @@ NVAR = 3
 #: they took 7.6 s of its 21.3 s cold compile (sod_fv: 13.7 s now); same results, bit for bit
 characteristic_limit_cell = njit(cache=True)(_char_inline.py_func)
 ghost_state_row = njit(cache=True)(_ghost_inline.py_func)
+# (meshes with nonreflecting faces run through the general kernels of ``fv_fused``: their
+# incoming-wave increments need the cells' gradients before the faces)
 
 
 #: how ``_line_rates`` evaluates the face flux: through the registered array flux, or on

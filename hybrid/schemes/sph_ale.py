@@ -718,7 +718,15 @@ class SPHALE(ParticleScheme):
                    walls=s["walls"])
 
     def check_boundary(self, boundary, periodic):
-        """Every condition is supported (``ParticleBoundaries`` checks the geometry)."""
+        """Every condition but 'nonreflecting' is supported (``ParticleBoundaries`` checks the
+        geometry): its incoming wave is built from the cells' gradients at the face."""
+        from hybrid.boundary.spec import kind
+
+        for tag, spec in boundary.items():
+            if kind(spec) == "nonreflecting":
+                raise CaseError(f"boundary.{tag} = 'nonreflecting': a finite-volume condition (its "
+                                "incoming wave comes from the cells' gradients); particle sides "
+                                "take 'characteristic' (a far field with a relaxation)")
 
     def _initial_lattice(self, case, bounds, counts, periodic, layers):
         """The particle set is built by ``initial_state`` (``ParticleBoundaries``)."""

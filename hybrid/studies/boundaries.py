@@ -212,6 +212,57 @@ def moving_ends(problem="drift", count=400, transport="lagrangian"):
             "drift": float(r.drift.max())}
 
 
+def vortex_outlet(cells=50, element="quad", outlet="nonreflecting", relaxation=1.0, sigma=0.25,
+                  length=10.0, every=0.1, radii=3.0):
+    """The subsonic channel (``channel_subsonic_fv``: M = 0.5 along x through [0, 10]^2, the
+    Yee-Shu vortex of core radius 1 and strength beta = 5 leaving through x = 10) with
+    ``cells`` per 10 units, the outlet's relaxation kappa ``relaxation`` (the inlet and the
+    sides keep the case's). Amplitude A = p_inf - min p at t = 0; reflected pressure
+
+        R = max |p - p_inf| / A over the cells with x < 10 and the sampled times (every
+            ``every``) from t_leave, when the vortex centre is ``radii`` core radii past the
+            outlet (x_c = 10 + radii; its own pressure there is ~exp(-radii^2) of A), to t_end.
+
+    ``length`` = 20 runs the same flow on a domain twice as long, whose outlet the vortex
+    does not reach before t_end: its R (the same window x < 10) is the floor of the
+    measure, what the vortex itself leaves behind with no outlet (numerical dissipation
+    and its tail)."""
+    from hybrid.studies.sph_ale import advance
+
+    path = CASES / "channel_subsonic_fv.toml"
+    case = load_case(path)
+    ini = case["initial"]
+    u, x0, p_inf = ini["velocity"][0], ini["center"][0], ini["p"]
+    t_leave = (10.0 + radii - x0) / u
+    far = {"rho": ini["rho"], "velocity": ini["velocity"], "p": p_inf}
+    xmax = ({"type": "nonreflecting", **far, "sigma": sigma, "length": 10.0}
+            if outlet == "nonreflecting" else
+            {"type": "characteristic", **far, "relaxation": relaxation})
+    over = {"mesh.cells": [int(round(cells * length / 10.0)), cells],
+            "mesh.bounds": [[0.0, length], [0.0, 10.0]], "mesh.element": element,
+            "boundary.xmax": xmax}
+    peaks = []
+
+    def record(scheme, state, t):
+        window = np.asarray(scheme.points(state))[:, 0] < 10.0
+        p = scheme.primitive(state)[window, -1]
+        peaks.append((t, float(np.abs(p - p_inf).max()), float(p.min())))
+
+    t0 = time.perf_counter()
+    scheme, state, t, steps, totals0, _ = advance(path, over, every=every, callback=record)
+    wall = time.perf_counter() - t0
+    A = p_inf - peaks[0][2]
+    after = [d for tt, d, _ in peaks if tt >= t_leave * (1 - 1e-12)]
+    end = scheme.totals(state)
+    balance = [abs(totals0[v] - end[v] - state["outflow"][v]) / abs(totals0[v]) for v in (0, -1)]
+    return {"cells": cells, "element": element, "outlet": outlet, "length": length,
+            "relaxation": relaxation if outlet == "characteristic" else sigma,
+            "steps": steps, "t_leave": t_leave, "t_end": t, "amplitude": A,
+            "reflected": max(after) / A, "reflected_at_end": after[-1] / A,
+            "mass_balance": float(balance[0]), "energy_balance": float(balance[-1]),
+            "wall_time": wall}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="the figures the default tests assert")
