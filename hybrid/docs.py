@@ -108,6 +108,9 @@ BOUNDARY_INTROS = {
     "inflow": "A prescribed outside state (supersonic inflow).",
     "characteristic": "A far field: the incoming Riemann invariants from the far-field state, "
                       "the outgoing ones from inside (subsonic inflow and outflow).",
+    "nonreflecting": "A subsonic outlet for finite volumes (NSCBC): the inside state with its "
+                     "incoming wave set from the cell's gradients, the transverse terms included, "
+                     "and relaxed towards `p` by `sigma` ([boundaries.md](boundaries.md)).",
 }
 
 
@@ -133,7 +136,7 @@ def _choices() -> list[str]:
              f"| `particles.kernel` | {', '.join(f'`{k}`' for k in KERNELS)} |",
              f"| `time.integrator` | {', '.join(f'`{k}`' for k in INTEGRATORS)} |",
              "| `boundary.TAG` | `transmissive`, `wall`, `periodic`, or a table of type `wall`, "
-             "`inflow` or `characteristic` |", ""]
+             "`inflow`, `characteristic` or `nonreflecting` |", ""]
     return lines
 
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from hybrid.boundary.spec import periodic_axes, resolve_boundary
-from hybrid.boundary.states import CHARACTERISTIC, INFLOW, TRANSMISSIVE, WALL, ghost_states
+from hybrid.boundary.states import (CHARACTERISTIC, INFLOW, NONREFLECTING, TRANSMISSIVE, WALL,
+                                    ghost_states)
 from hybrid.boundary.walls import mirror_gradients, mirror_matrices, wall_pressure
 from hybrid.errors import CaseError
 from hybrid.exact.riemann import RiemannProblem
@@ -73,6 +74,43 @@ def test_outside_states():
     # outflow (u_b > 0): entropy and tangential velocity of the inside
     assert np.isclose(Wg[-1] / Wg[0] ** G, W[0, -1] / W[0, 0] ** G, rtol=1e-13)
     assert Wg[2] == W[0, 2]
+
+
+def test_nonreflecting_ghost_changes_the_incoming_wave_only():
+    """W_g - W is the incoming acoustic wave of amplitude delta: w- = p - rho c u_n moves by
+    delta, w+ = p + rho c u_n and the tangential velocity stay, rho moves by dp / c^2."""
+    W = np.array([[0.8, 0.3, 0.1, 0.7]])
+    n = np.array([[0.6, 0.8]])
+    c = np.sqrt(G * W[0, -1] / W[0, 0])
+
+    def g(state, delta):
+        out = np.empty_like(state)
+        far = np.array([[1.0, 0.2, 0.0, 1.0, 0.0, delta]])
+        ghost_states(state, n, np.array([NONREFLECTING]), far, G, out)
+        return out[0]
+
+    assert np.array_equal(g(W, 0.0), W[0])
+    Wg = g(W, 0.05)
+    un, ung = W[0, 1:3] @ n[0], Wg[1:3] @ n[0]
+    rc = W[0, 0] * c
+    assert np.isclose(Wg[-1] - rc * ung, W[0, -1] - rc * un + 0.05, rtol=0, atol=1e-15)
+    assert np.isclose(Wg[-1] + rc * ung, W[0, -1] + rc * un, rtol=0, atol=1e-15)
+    t = np.array([-0.8, 0.6])
+    assert np.isclose(Wg[1:3] @ t, W[0, 1:3] @ t, rtol=0, atol=1e-15)
+    assert np.isclose(Wg[0] - W[0, 0], (Wg[-1] - W[0, -1]) / c ** 2, rtol=1e-14)
+    assert g(W, -10.0)[-1] == 0.5 * W[0, -1]  # the increment is bounded: p_g >= p / 2
+    fast_out = np.array([[1.0, 3.0, 3.0, 1.0]])
+    assert np.array_equal(g(fast_out, 0.05), fast_out[0])
+    assert np.array_equal(g(-fast_out * [[-1, 1, 1, -1]], 0.05), [1.0, 0.2, 0.0, 1.0])
+
+
+def test_nonreflecting_table_errors():
+    state = {"type": "nonreflecting", "rho": 1.0, "velocity": [0.5], "p": 1.0}
+    with pytest.raises(CaseError, match="boundary.xmax: missing key 'length'"):
+        resolve_boundary({"xmax": state})
+    with pytest.raises(CaseError, match="boundary.xmax: 'sigma' must be >= 0"):
+        resolve_boundary({"xmax": {**state, "length": 1.0, "sigma": -0.1}})
+    assert resolve_boundary({"xmax": {**state, "length": 2.0}})["xmax"]["sigma"] == 0.05
 
 
 @pytest.mark.parametrize("un", [2.0, 0.5, 1e-3, 0.0, -0.3, -1.5])
@@ -162,6 +200,44 @@ def test_lagrangian_moving_ends_within_1_2_of_eulerian(problem):
     eul = B.moving_ends(problem, transport="eulerian")
     assert lag["l1_density"] <= 1.2 * eul["l1_density"], (lag, eul)
     assert lag["drift"] <= 1e-12
+
+
+# --------------------------------------------------- the vortex through a subsonic outlet
+
+def test_vortex_leaves_the_nonreflecting_outlet_reflecting_at_most_1_percent():
+    """Poinsot & Lele's test on the shipped channel (M = 0.5, Yee-Shu vortex beta = 5):
+    after the vortex has left, max |p - p_inf| in the domain <= 1% of its amplitude (100^2
+    quads, the default relaxation sigma = 0.05); the boundary fluxes close the mass and
+    energy balance to round-off. The same
+    window of a domain twice as long (no outlet reached) is the floor of the measure."""
+    r = B.vortex_outlet(100, "quad")
+    assert r["reflected"] <= 0.01, r
+    assert r["mass_balance"] <= 1e-12 and r["energy_balance"] <= 1e-12, r
+    floor = B.vortex_outlet(50, "quad", length=20.0)
+    assert floor["reflected"] <= 0.002, floor
+
+
+@pytest.mark.parametrize("element", ["tri", "quad"])
+def test_uniform_flow_stays_uniform_through_the_nonreflecting_outlet(element):
+    """Uniform M = 0.5 flow: the increments vanish (no gradient, p = p_inf) and the outlet's
+    ghost is the inside state, so the state stays uniform to round-off (3 flow-throughs)."""
+    far = {"rho": 1.0, "velocity": [0.5916079783099616, 0.0], "p": 1.0}
+    over = {"initial": {"type": "uniform", **far}, "mesh.cells": [20, 10],
+            "mesh.bounds": [[0.0, 2.0], [0.0, 1.0]], "mesh.element": element,
+            "boundary.xmax": {"type": "nonreflecting", **far, "length": 2.0},
+            "time.t_end": 3 * 2.0 / far["velocity"][0], "output.snapshots": 0}
+    r = run_case(B.CASES / "channel_subsonic_fv.toml", overrides=over, write=False)
+    W = r.scheme.primitive(r.state)
+    ref = np.array([1.0, far["velocity"][0], 0.0, 1.0])
+    assert np.abs(W - ref).max() <= 1e-12, np.abs(W - ref).max()
+    assert r.drift.max() <= 1e-12
+
+
+def test_particles_refuse_the_nonreflecting_outlet():
+    bnd = {"xmax": {"type": "nonreflecting", "rho": 1.0, "velocity": [0.5], "p": 1.0,
+                    "length": 1.0}}
+    with pytest.raises(CaseError, match="boundary.xmax = 'nonreflecting': a finite-volume condition"):
+        build(load_case(_case(boundary=bnd, scheme={"name": "sph-ale"})))
 
 
 # ------------------------------------------------------------------------- bad geometry

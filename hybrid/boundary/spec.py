@@ -66,9 +66,10 @@ PARAMS = {
                                            "a vortex), 0 reflects nothing and anchors nothing",
                                            lambda v: None if 0.0 <= v <= 1.0 else "must be in [0, 1]")},
     "nonreflecting": {"type": Param("nonreflecting", str), **_STATE,
-                      "sigma": Param(0.25, NUMBER, "relaxation sigma of the pressure towards p in the "
+                      "sigma": Param(0.05, NUMBER, "relaxation sigma of the pressure towards p in the "
                                      "incoming wave, K = sigma (1 - M^2) c / length (0: none, the "
-                                     "mean pressure is left free)", nonnegative),
+                                     "mean pressure is left free; more anchors it and reflects "
+                                     "more of what leaves)", nonnegative),
                       "length": Param(None, NUMBER, "the domain's length L along the outlet's "
                                       "normal, in K", positive)},
 }

@@ -4,13 +4,15 @@ its numbers; ``main`` prints them.
 
     python -m hybrid.studies.boundaries            # every figure
     python -m hybrid.studies.boundaries --quick    # the set the default tests assert
+    python -m hybrid.studies.boundaries --vortex   # the vortex through the subsonic outlet
 
 Figures: the piston (shock position and post-shock state against Rankine-Hugoniot), planar
 Noh (post-shock density away from the wall, the wall-heating dip), a closed 2D/3D box with
 ghost or weak walls (conservation to round-off, momentum change = the wall impulses, no
 particle crossing a wall), gas at rest in a curved container (weak walls), uniform flow
 through open channels (state, particle count, mass balance), Riemann problems whose end
-states move (Lagrangian against Eulerian transport).
+states move (Lagrangian against Eulerian transport), the pressure that a subsonic outlet
+reflects when a vortex leaves through it (finite volumes).
 """
 from __future__ import annotations
 
@@ -212,7 +214,7 @@ def moving_ends(problem="drift", count=400, transport="lagrangian"):
             "drift": float(r.drift.max())}
 
 
-def vortex_outlet(cells=50, element="quad", outlet="nonreflecting", relaxation=1.0, sigma=0.25,
+def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=1.0, sigma=0.05,
                   length=10.0, every=0.1, radii=3.0):
     """The subsonic channel (``channel_subsonic_fv``: M = 0.5 along x through [0, 10]^2, the
     Yee-Shu vortex of core radius 1 and strength beta = 5 leaving through x = 10) with
@@ -266,7 +268,22 @@ def vortex_outlet(cells=50, element="quad", outlet="nonreflecting", relaxation=1
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="the figures the default tests assert")
+    ap.add_argument("--vortex", action="store_true",
+                    help="only the vortex through the subsonic outlet, at 50^2 and 100^2")
     args = ap.parse_args(argv)
+    if args.vortex:
+        runs = [(f"nonreflecting {n} {el}", dict(cells=n, element=el))
+                for el in ("quad", "tri") for n in (50, 100)]
+        runs += [("nonreflecting sigma=0 100 quad", dict(sigma=0.0)),
+                 ("characteristic kappa=1 100 quad", dict(outlet="characteristic")),
+                 ("characteristic kappa=1 100 tri", dict(outlet="characteristic", element="tri")),
+                 ("floor: twice as long, 100 quad", dict(length=20.0))]
+        for name, kw in runs:
+            r = vortex_outlet(**kw)
+            print(f"vortex_outlet {name}: reflected {r['reflected']:.4f} (at t_end "
+                  f"{r['reflected_at_end']:.4f}), mass balance {r['mass_balance']:.1e}, "
+                  f"{r['wall_time']:.1f} s")
+        return
     out = {"piston": piston(), "noh": noh()}
     for w in ("ghost", "weak"):
         out[f"closed_box_{w}"] = closed_box(w)
@@ -274,6 +291,7 @@ def main(argv=None):
     out["rest_curved"] = rest_curved()
     out["channel_1d"] = channel(1)
     out["channel_2d"] = channel(2)
+    out["vortex_outlet"] = vortex_outlet()
     for prob in ("drift", "expansion"):
         lag, eul = moving_ends(prob), moving_ends(prob, transport="eulerian")
         out[f"moving_ends_{prob}"] = {"lagrangian": lag, "eulerian": eul,
