@@ -53,6 +53,14 @@ def test_fv_restart_is_bitwise(tmp_path):
     assert_same_run(full, again, tmp_path)
 
 
+def test_fv_restart_through_a_nonreflecting_outlet_is_bitwise(tmp_path):
+    """The outlet's incoming-wave increments come from the state each stage (none stored):
+    a vortex crossing it restarts bit for bit."""
+    over = {"mesh.cells": [24, 24], "initial.center": [9.5, 5.0], "output.snapshots": 2}
+    full, half, again = restarted(CASES / "channel_subsonic_fv.toml", over, tmp_path, 10)
+    assert_same_run(full, again, tmp_path)
+
+
 def test_fv_2d_restart_is_bitwise_on_2_threads(tmp_path):
     full, half, again = restarted(CASES / "sod_fv_2d.toml", {"output.snapshots": 4}, tmp_path,
                                   10, threads=2)
