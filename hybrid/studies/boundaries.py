@@ -218,8 +218,10 @@ def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=
                   length=10.0, every=0.1, radii=3.0):
     """The subsonic channel (``channel_subsonic_fv``: M = 0.5 along x through [0, 10]^2, the
     Yee-Shu vortex of core radius 1 and strength beta = 5 leaving through x = 10) with
-    ``cells`` per 10 units, the outlet's relaxation kappa ``relaxation`` (the inlet and the
-    sides keep the case's). Amplitude A = p_inf - min p at t = 0; reflected pressure
+    ``cells`` per 10 units of ``element`` (quad | tri) and the outlet x = 10 ``outlet`` =
+    'nonreflecting' (relaxation ``sigma``, L = 10) or 'characteristic' (relaxation kappa
+    ``relaxation``); the inlet and the sides keep the case's characteristic far field.
+    Amplitude A = p_inf - min p at t = 0; reflected pressure
 
         R = max |p - p_inf| / A over the cells with x < 10 and the sampled times (every
             ``every``) from t_leave, when the vortex centre is ``radii`` core radii past the
@@ -228,7 +230,8 @@ def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=
     ``length`` = 20 runs the same flow on a domain twice as long, whose outlet the vortex
     does not reach before t_end: its R (the same window x < 10) is the floor of the
     measure, what the vortex itself leaves behind with no outlet (numerical dissipation
-    and its tail)."""
+    and its tail). Also the balances initial - final - (boundary fluxes out) of mass and
+    energy, relative to the initial totals."""
     from hybrid.studies.sph_ale import advance
 
     path = CASES / "channel_subsonic_fv.toml"
