@@ -4,13 +4,15 @@ its numbers; ``main`` prints them.
 
     python -m hybrid.studies.boundaries            # every figure
     python -m hybrid.studies.boundaries --quick    # the set the default tests assert
+    python -m hybrid.studies.boundaries --vortex   # the vortex through the subsonic outlet
 
 Figures: the piston (shock position and post-shock state against Rankine-Hugoniot), planar
 Noh (post-shock density away from the wall, the wall-heating dip), a closed 2D/3D box with
 ghost or weak walls (conservation to round-off, momentum change = the wall impulses, no
 particle crossing a wall), gas at rest in a curved container (weak walls), uniform flow
 through open channels (state, particle count, mass balance), Riemann problems whose end
-states move (Lagrangian against Eulerian transport).
+states move (Lagrangian against Eulerian transport), the pressure that a subsonic outlet
+reflects when a vortex leaves through it (finite volumes).
 """
 from __future__ import annotations
 
@@ -212,10 +214,79 @@ def moving_ends(problem="drift", count=400, transport="lagrangian"):
             "drift": float(r.drift.max())}
 
 
+def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=1.0, sigma=0.05,
+                  length=10.0, every=0.1, radii=3.0):
+    """The subsonic channel (``channel_subsonic_fv``: M = 0.5 along x through [0, 10]^2, the
+    Yee-Shu vortex of core radius 1 and strength beta = 5 leaving through x = 10) with
+    ``cells`` per 10 units of ``element`` (quad | tri) and the outlet x = 10 ``outlet`` =
+    'nonreflecting' (relaxation ``sigma``, L = 10) or 'characteristic' (relaxation kappa
+    ``relaxation``); the inlet and the sides keep the case's characteristic far field.
+    Amplitude A = p_inf - min p at t = 0; reflected pressure
+
+        R = max |p - p_inf| / A over the cells with x < 10 and the sampled times (every
+            ``every``) from t_leave, when the vortex centre is ``radii`` core radii past the
+            outlet (x_c = 10 + radii; its own pressure there is ~exp(-radii^2) of A), to t_end.
+
+    ``length`` = 20 runs the same flow on a domain twice as long, whose outlet the vortex
+    does not reach before t_end: its R (the same window x < 10) is the floor of the
+    measure, what the vortex itself leaves behind with no outlet (numerical dissipation
+    and its tail). Also the balances initial - final - (boundary fluxes out) of mass and
+    energy, relative to the initial totals."""
+    from hybrid.studies.sph_ale import advance
+
+    path = CASES / "channel_subsonic_fv.toml"
+    case = load_case(path)
+    ini = case["initial"]
+    u, x0, p_inf = ini["velocity"][0], ini["center"][0], ini["p"]
+    t_leave = (10.0 + radii - x0) / u
+    far = {"rho": ini["rho"], "velocity": ini["velocity"], "p": p_inf}
+    xmax = ({"type": "nonreflecting", **far, "sigma": sigma, "length": 10.0}
+            if outlet == "nonreflecting" else
+            {"type": "characteristic", **far, "relaxation": relaxation})
+    over = {"mesh.cells": [int(round(cells * length / 10.0)), cells],
+            "mesh.bounds": [[0.0, length], [0.0, 10.0]], "mesh.element": element,
+            "boundary.xmax": xmax}
+    peaks = []
+
+    def record(scheme, state, t):
+        window = np.asarray(scheme.points(state))[:, 0] < 10.0
+        p = scheme.primitive(state)[window, -1]
+        peaks.append((t, float(np.abs(p - p_inf).max()), float(p.min())))
+
+    t0 = time.perf_counter()
+    scheme, state, t, steps, totals0, _ = advance(path, over, every=every, callback=record)
+    wall = time.perf_counter() - t0
+    A = p_inf - peaks[0][2]
+    after = [d for tt, d, _ in peaks if tt >= t_leave * (1 - 1e-12)]
+    end = scheme.totals(state)
+    balance = [abs(totals0[v] - end[v] - state["outflow"][v]) / abs(totals0[v]) for v in (0, -1)]
+    return {"cells": cells, "element": element, "outlet": outlet, "length": length,
+            "relaxation": relaxation if outlet == "characteristic" else sigma,
+            "steps": steps, "t_leave": t_leave, "t_end": t, "amplitude": A,
+            "reflected": max(after) / A, "reflected_at_end": after[-1] / A,
+            "mass_balance": float(balance[0]), "energy_balance": float(balance[-1]),
+            "wall_time": wall}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="the figures the default tests assert")
+    ap.add_argument("--vortex", action="store_true",
+                    help="only the vortex through the subsonic outlet, at 50^2 and 100^2")
     args = ap.parse_args(argv)
+    if args.vortex:
+        runs = [(f"nonreflecting {n} {el}", dict(cells=n, element=el))
+                for el in ("quad", "tri") for n in (50, 100)]
+        runs += [("nonreflecting sigma=0 100 quad", dict(sigma=0.0)),
+                 ("characteristic kappa=1 100 quad", dict(outlet="characteristic")),
+                 ("characteristic kappa=1 100 tri", dict(outlet="characteristic", element="tri")),
+                 ("floor: twice as long, 100 quad", dict(length=20.0))]
+        for name, kw in runs:
+            r = vortex_outlet(**kw)
+            print(f"vortex_outlet {name}: reflected {r['reflected']:.4f} (at t_end "
+                  f"{r['reflected_at_end']:.4f}), mass balance {r['mass_balance']:.1e}, "
+                  f"{r['wall_time']:.1f} s")
+        return
     out = {"piston": piston(), "noh": noh()}
     for w in ("ghost", "weak"):
         out[f"closed_box_{w}"] = closed_box(w)
@@ -223,6 +294,7 @@ def main(argv=None):
     out["rest_curved"] = rest_curved()
     out["channel_1d"] = channel(1)
     out["channel_2d"] = channel(2)
+    out["vortex_outlet"] = vortex_outlet()
     for prob in ("drift", "expansion"):
         lag, eul = moving_ends(prob), moving_ends(prob, transport="eulerian")
         out[f"moving_ends_{prob}"] = {"lagrangian": lag, "eulerian": eul,
