@@ -371,20 +371,25 @@ class RunWriter:
         index = self._parts.get(part_name, len(self._parts))
         count = self._counts.get(part_name, 0)
         stem = f"{self.name}_{part_name}" if part_name else self.name
-        path = self.snapshot_dir / f"{stem}_{count:05d}.vtu"
-        self.write_vtu(path, t, step, points, cells, cell_data, point_data)
+        path = self.write_vtu(self.snapshot_dir / f"{stem}_{count:05d}.vtu", t, step, points,
+                              cells, cell_data, point_data)
         self._parts.setdefault(part_name, index)
         self._counts[part_name] = count + 1
         self._entries.append(CollectionEntry(float(t), index, part_name, path))
-        atomic_write_text(self.pvd_path, _pvd_text(self._entries, self.out_dir))
+        self._write_pvd()
         return path
+
+    def _write_pvd(self) -> None:
+        """Rewrite ``NAME.pvd`` with the entries so far."""
+        atomic_write_text(self.pvd_path, _pvd_text(self._entries, self.out_dir))
 
     def write_vtu(self, path: Path, t: float, step: int, points: np.ndarray,
                   cells: list[tuple[str, np.ndarray]] | None = None,
                   cell_data: dict[str, np.ndarray] | None = None,
                   point_data: dict[str, np.ndarray] | None = None) -> Path:
         """Write one VTU (arguments as :meth:`snapshot`) to ``path`` atomically, without
-        listing it in the collection (e.g. the offending state of a failed run)."""
+        listing it in the collection (e.g. the offending state of a failed run); returns the
+        path written."""
         t = float(t)
         if not math.isfinite(t):
             raise OutputError(f"snapshot time {t!r} is not finite")

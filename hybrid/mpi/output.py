@@ -10,8 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid.io.output import (CollectionEntry, OutputError, RunWriter, _field_array,
-                              _pvd_text, atomic_write_text)
+from hybrid.io.output import RunWriter, _field_array, atomic_write_text
 from hybrid.io.pvtu import pvtu_text
 
 
@@ -47,28 +46,13 @@ class PieceWriter(RunWriter):
             if m and int(m.group(2)) >= self._counts.get(m.group(1) or "", 0):
                 p.unlink()
 
-    def snapshot(self, t, step, points, cells=None, cell_data=None, point_data=None, *,
-                 part=None) -> Path:
-        """Write this rank's piece and (rank 0) the PVTU and the PVD; returns the PVTU."""
-        self._check_open()
-        part_name = "" if part is None else part
-        if part_name and not re.fullmatch(r"[A-Za-z0-9-]+", part_name):
-            raise OutputError(f"part name {part!r}: use letters, digits, '-'")
-        index = self._parts.get(part_name, len(self._parts))
-        count = self._counts.get(part_name, 0)
-        stem = f"{self.name}_{part_name}" if part_name else self.name
-        path = self.write_vtu(self.snapshot_dir / f"{stem}_{count:05d}.pvtu", t, step, points,
-                              cells, cell_data, point_data)
-        self._parts.setdefault(part_name, index)
-        self._counts[part_name] = count + 1
-        self._entries.append(CollectionEntry(float(t), index, part_name, path))
+    def _write_pvd(self) -> None:
         if self.comm.root:
-            atomic_write_text(self.pvd_path, _pvd_text(self._entries, self.out_dir))
-        return path
+            super()._write_pvd()
 
     def write_vtu(self, path, t, step, points, cells=None, cell_data=None, point_data=None) -> Path:
         """This rank's piece ``STEM.rNNNNN.vtu`` of ``path`` and (rank 0) the PVTU ``STEM.pvtu``
-        naming every rank's piece; returns the PVTU's path."""
+        naming every rank's piece; returns the PVTU's path (what a snapshot lists)."""
         path = Path(path).with_suffix(".pvtu")
         piece = lambda q: f"{path.stem}.r{q:05d}.vtu"  # noqa: E731
         super().write_vtu(path.with_name(piece(self.comm.rank)), t, step, points, cells,
