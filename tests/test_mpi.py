@@ -88,22 +88,18 @@ def serial_runs(tmp_path_factory):
     return root
 
 
-@pytest.mark.parametrize("ranks", [2, 3])
-@pytest.mark.parametrize("name", [n for n in MESH_CASES if n not in PARTICLE_CASES])
+#: (case, ranks) compared with the serial run: cells on 2 and 3 ranks; particles (one thread
+#: per rank) on 2, 3 and 4; 4 and 8 oversubscribed ranks on this 2-core machine
+SAME_AS_SERIAL = ([(n, k) for n in MESH_CASES if n not in PARTICLE_CASES for k in (2, 3)]
+                  + [("sedov_particles", 2), ("sedov_lagrangian", 3), ("kh_particles", 4)]
+                  + [("vortex_periodic", 4), ("vortex_periodic", 8), ("kh_particles", 8)])
+
+
+@pytest.mark.parametrize("name,ranks", SAME_AS_SERIAL)
 def test_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
     p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
     assert p.returncode == 4, p.stderr
     assert p.stdout.count("conservation drift") == 1  # rank 0 reports, once
-    assert_bitwise(serial_runs / name / "checkpoint.h5", tmp_path / "run" / "checkpoint.h5")
-    drift = json.loads((tmp_path / "run" / "summary.json").read_text())["drift"]
-    assert max(drift.values()) <= 1e-12, drift
-
-
-@pytest.mark.parametrize("name,ranks", [("sedov_particles", 2), ("sedov_lagrangian", 3),
-                                        ("kh_particles", 4)])
-def test_particles_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
-    p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
-    assert p.returncode == 4, p.stderr
     assert_bitwise(serial_runs / name / "checkpoint.h5", tmp_path / "run" / "checkpoint.h5")
     drift = json.loads((tmp_path / "run" / "summary.json").read_text())["drift"]
     assert max(drift.values()) <= 1e-12, drift
@@ -133,15 +129,6 @@ def test_particles_rebalance_as_they_move(tmp_path):
     assert d["ranks"] == 4 and d["migrated"] > 1000, d
     assert d["max_imbalance"] <= 1.1, d
     assert max(summary["drift"].values()) <= 1e-12, summary["drift"]
-
-
-@pytest.mark.parametrize("name,ranks", [("vortex_periodic", 4), ("vortex_periodic", 8),
-                                        ("kh_particles", 8)])
-def test_oversubscribed_ranks(name, ranks, serial_runs, tmp_path):
-    """4 and 8 ranks on this 2-core machine: still the serial answer, bit for bit."""
-    p = hybrid_run(ranks, case_args(name, tmp_path / "run"), tmp_path)
-    assert p.returncode == 4, p.stderr
-    assert_bitwise(serial_runs / name / "checkpoint.h5", tmp_path / "run" / "checkpoint.h5")
 
 
 def test_conservation_over_many_steps_across_ranks(tmp_path):
