@@ -34,7 +34,8 @@ def _dispatchers(prefix):
 
     from numba.core.registry import CPUDispatcher
 
-    return [o for o in gc.get_objects() if isinstance(o, CPUDispatcher)
+    # type(), not isinstance: isinstance on a dead weak proxy raises ReferenceError
+    return [o for o in gc.get_objects() if issubclass(type(o), CPUDispatcher)
             and getattr(o.py_func, "__module__", "").startswith(prefix)]
 
 
