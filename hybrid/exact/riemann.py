@@ -232,7 +232,15 @@ def wave_speeds(WL, WR, gamma):
         out[k] = um + cR * (pm / pR) ** g1
         out[k + 1] = uR + cR
         k += 2
-    return np.sort(out[:k])
+    out = out[:k]
+    for m in range(1, k):  # in order by construction; sorted against rounding at sonic points
+        v = out[m]  # (insertion sort of <= 5 speeds: np.sort cost 1.4 s of the first compile)
+        j = m - 1
+        while j >= 0 and out[j] > v:
+            out[j + 1] = out[j]
+            j -= 1
+        out[j + 1] = v
+    return out
 
 
 @njit(cache=True)

@@ -3,26 +3,20 @@
 Adding a flux: write ``g(n, WL, WR, s, params, F)`` in its module and add one line to
 ``REGISTRY``; every pair kernel then has a compiled version for it.
 
-Why one kernel per flux, not a flux argument or an index: a pair kernel body
-``body(flux, args)`` with a single call site of the flux lets LLVM inline the flux into
-the pair loop; selecting the flux at run time inside the loop (an ``if kind == ...``
+Why one kernel per flux, not a flux argument or an index: a pair kernel body with a
+single call site of the flux ``FLUX`` lets LLVM inline the flux into the pair loop; selecting the flux at run time inside the loop (an ``if kind == ...``
 chain, or a called dispatcher) measured about 2x slower on the SPH-ALE exchange and 2.4x
 on HLLC faces. Passing the flux as a function argument instead breaks numba's on-disk
 cache: its index then references function objects, and a kernel compiled in a later
 process with another function fails to re-save it ("underlying object has vanished").
-So ``flux_kernels(body)`` compiles ``kernel(args) = body(FLUX, args)`` once per
-registered flux, the flux a compile-time global: each kernel is cached on disk next to
-``body`` (named ``<body>__<flux>``, invalidated when the body's file changes) and a run
-compiles only the flux it uses (numba compiles on first call).
+So ``flux_kernels(body)`` compiles the template ``body(args)`` once per registered flux,
+with the flux the compile-time global ``FLUX`` (``hybrid.specialize``): each kernel is cached
+on disk next to ``body`` (named ``<body>__<flux>``, invalidated when the body's file changes)
+and a run compiles only the flux it uses (numba compiles on first call).
 """
 from __future__ import annotations
 
-import builtins
-import inspect
-import types
 from types import MappingProxyType
-
-from numba import njit
 
 from hybrid.fluxes.adaptive import adaptive
 from hybrid.fluxes.central import central
@@ -32,7 +26,7 @@ from hybrid.fluxes.hllc import hllc
 from hybrid.fluxes.roe import roe
 from hybrid.fluxes.rusanov import rusanov
 from hybrid.fluxes.scalar import advection_upwind, burgers_godunov
-from hybrid.parallel import threaded
+from hybrid.specialize import specialized
 
 #: every numerical flux: name -> (jitted function, the law it is written for)
 REGISTRY = MappingProxyType({
@@ -58,27 +52,11 @@ def flux_name(flux) -> str | None:
     return None
 
 
-def _kernel(args):
-    return BODY(FLUX, args)  # noqa: F821 (globals of each compiled copy, see flux_kernels)
-
-
 def flux_kernels(body, parallel=True):
-    """{flux name: kernel} with ``kernel(args) = body(flux, args)`` for every registered flux:
-    one cached numba kernel per flux (see the module docstring). ``body`` is an
-    ``@njit(inline="always")`` function ``body(flux, args)`` taking its arrays in one tuple
-    ``args``; the kernels are ``parallel`` if asked (a ``prange`` in ``body``), each with
-    its serial twin for one-thread runs (``hybrid.parallel.threaded``)."""
-    py = body.py_func
-    source = inspect.getsourcefile(py)
-    table = {}
-    for name, (flux, _) in REGISTRY.items():
-        qualname = f"{py.__name__}__{name}"
-        code = _kernel.__code__.replace(co_filename=source, co_firstlineno=py.__code__.co_firstlineno,
-                                        co_name=qualname, co_qualname=qualname)
-        fn = types.FunctionType(code, {"BODY": body, "FLUX": flux, "__builtins__": builtins,
-                                       "__name__": py.__module__}, qualname)
-        fn.__qualname__ = qualname
-        fn.__module__ = py.__module__
-        fn.__doc__ = f"``{py.__name__}`` with the {name} flux (see hybrid.fluxes.registry)."
-        table[name] = threaded(fn, cache=True) if parallel else njit(cache=True)(fn)
-    return MappingProxyType(table)
+    """{flux name: kernel} for every registered flux: the plain Python template
+    ``body(args)`` (its arrays in one tuple ``args``, the flux called as the global ``FLUX``)
+    compiled once per flux (see the module docstring); the kernels are ``parallel`` if asked
+    (a ``prange`` in ``body``), each with its serial twin for one-thread runs
+    (``hybrid.parallel.threaded``)."""
+    return MappingProxyType({name: specialized(body, name, {"FLUX": flux}, parallel)
+                             for name, (flux, _) in REGISTRY.items()})

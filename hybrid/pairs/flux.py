@@ -26,6 +26,7 @@ from numba import njit, prange
 
 from hybrid.fluxes.registry import flux_kernels, flux_name
 from hybrid.pairs.accumulate import scatter_pair_fluxes
+from hybrid.specialize import specialized
 
 
 @dataclass
@@ -58,9 +59,8 @@ def unit_normal(A, k, n):
     return area
 
 
-@njit(cache=True, inline="always")
-def _pair_fluxes(flux, args):
-    """G[k] <- |A_k| flux(A_k/|A_k|, WL[k], WR[k]; s[k]) for every pair k (in parallel);
+def _pair_fluxes(args):
+    """G[k] <- |A_k| FLUX(A_k/|A_k|, WL[k], WR[k]; s[k]) for every pair k (in parallel);
     args = (A, s, WL, WR, params, G)."""
     A, s, WL, WR, params, G = args
     npairs, dim = A.shape
@@ -70,7 +70,7 @@ def _pair_fluxes(flux, args):
         F = np.zeros(nvar)
         area = unit_normal(A, k, n)
         if area > 0.0:
-            flux(n, WL[k], WR[k], s[k], params, F)
+            FLUX(n, WL[k], WR[k], s[k], params, F)
         for v in range(nvar):
             G[k, v] = area * F[v]
 
@@ -89,11 +89,18 @@ def pair_fluxes(flux, A, s, WL, WR, params, G):
         PAIR_FLUXES[name]((A, s, WL, WR, params, G))
 
 
-@njit(parallel=True)
 def pair_fluxes_custom(flux, args):
-    """``_pair_fluxes`` for an unregistered jitted flux (a function argument: compiled per
-    process, not cached)."""
-    _pair_fluxes(flux, args)
+    """``_pair_fluxes`` for an unregistered jitted flux: compiled once per process and flux,
+    not cached on disk (the cache would not see the flux's own source change)."""
+    kernel = _CUSTOM.get(flux)
+    if kernel is None:
+        kernel = _CUSTOM[flux] = specialized(_pair_fluxes, "custom", {"FLUX": flux},
+                                             parallel=True, cache=False)
+    kernel(args)
+
+
+#: the kernels of unregistered fluxes compiled in this process (``pair_fluxes_custom``)
+_CUSTOM = {}
 
 
 def accumulate_pair_fluxes(flux, pairs: "PairSet", s, WL, WR, params, dU, G=None):

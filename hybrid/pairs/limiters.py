@@ -21,13 +21,13 @@ from __future__ import annotations
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phi_none(num, den, eps2):
     """phi = 1 (unlimited)."""
     return 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phi_minmod(num, den, eps2):
     """phi(r) = max(0, min(1, r))."""
     if den == 0.0:
@@ -36,7 +36,7 @@ def phi_minmod(num, den, eps2):
     return max(0.0, min(1.0, r))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phi_van_leer(num, den, eps2):
     """phi(r) = r (2 - r) on [0, 1], 1 for r > 1, 0 for r < 0 (so that min over the two
     faces of a uniform 1D cell, r- + r+ = 2, gives the harmonic slope 2D-D+/(D-+D+))."""
@@ -50,7 +50,7 @@ def phi_van_leer(num, den, eps2):
     return r * (2.0 - r)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phi_mc(num, den, eps2):
     """phi(r) = max(0, min(1, 2 r)) (monotonized central)."""
     if den == 0.0:
@@ -59,7 +59,7 @@ def phi_mc(num, den, eps2):
     return max(0.0, min(1.0, 2.0 * r))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phi_barth_jespersen(num, den, eps2):
     """phi = min(1, (W_max|min - W_i) / (grad W_i . r_k))."""
     if den == 0.0:
@@ -67,7 +67,7 @@ def phi_barth_jespersen(num, den, eps2):
     return max(0.0, min(1.0, num / den))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phi_venkatakrishnan(num, den, eps2):
     """phi = (D+^2 + eps^2 + 2 D- D+) / (D+^2 + 2 D-^2 + D- D+ + eps^2), D+ = num, D- = den,
     eps^2 = (K h)^3 (Venkatakrishnan 1995, eq. 14), capped at 1."""
@@ -87,7 +87,8 @@ def phi_by_index(kind, num, den, eps2):
     """phi_kind(num, den, eps2) (see PHI_ORDER). The limiter kernels select phi by index
     rather than taking it as a function argument: a cached kernel with a function-typed
     argument misses numba's on-disk cache in every new process (it was recompiled, and a
-    new cache file written, on every run)."""
+    new cache file written, on every run). The phi are inlined here: as six separate
+    compiles they cost 0.6 s of a first run."""
     if kind == 1:
         return phi_minmod(num, den, eps2)
     if kind == 2:

@@ -65,12 +65,21 @@ def cell_perimeters(i, j, A, bcell, bA, n_cells):
     """sum over the faces of each cell of |A_f|."""
     out = np.zeros(n_cells)
     for k in range(i.shape[0]):
-        a = np.sqrt((A[k] ** 2).sum())
+        a = _norm(A, k)
         out[i[k]] += a
         out[j[k]] += a
     for k in range(bcell.shape[0]):
-        out[bcell[k]] += np.sqrt((bA[k] ** 2).sum())
+        out[bcell[k]] += _norm(bA, k)
     return out
+
+
+@njit(cache=True, inline="always")
+def _norm(A, k):
+    """|A[k]| (a scalar loop: array arithmetic costs seconds of first compile)."""
+    s = 0.0
+    for d in range(A.shape[1]):
+        s += A[k, d] * A[k, d]
+    return np.sqrt(s)
 
 
 @njit(cache=True)
@@ -395,7 +404,7 @@ class FiniteVolume(Scheme):
             kind, bounded, eps2 = -1, False, st.h
         dU = np.empty_like(W)
         outflow = np.empty(3)
-        fv_line.LINE_RATES[self.flux_registered](
+        fv_line.LINE_RATES[self.flux_registered, bool(self.characteristic)](
             ((st.offsets, st.nbr, st.wd, st.Minv, st.d, st.r),
              (kind, bounded, self.characteristic, eps2),
              (g.fi, g.fj, g.n, g.area, g.rL, g.rR),

@@ -116,9 +116,8 @@ def limited_gradients(kind, bounded, characteristic, offsets, nbr, wd, Minv, geo
                     Wp[i, v] = W[i, v]
 
 
-@njit(cache=True, inline="always")
-def _face_fluxes(flux, args):
-    """F[f] <- |A_f| flux(n_f, W_L, W_R; 0) on interior faces, F[nf + b] <- the flux of
+def _face_fluxes(args):
+    """F[f] <- |A_f| FLUX(n_f, W_L, W_R; 0) on interior faces, F[nf + b] <- the flux of
     boundary face b against the ghost of its reconstructed inside state (a nonreflecting
     face's ghost takes the incoming-wave increment that ``FiniteVolume.set_incoming_waves``
     put in W_inflow this stage). Arguments in
@@ -155,7 +154,7 @@ def _face_fluxes(flux, args):
                 for q in range(nk.shape[0]):
                     nk[q] = bn[b, q]
                 a = barea[b]
-            flux(nk, WL, WR[0], 0.0, params, Fk)
+            FLUX(nk, WL, WR[0], 0.0, params, Fk)
             for v in range(nvar):
                 F[k, v] = a * Fk[v]
 

@@ -18,24 +18,42 @@ passes and the per-call allocations (measured 5-6x less time per cell on Sod, N 
 """
 from __future__ import annotations
 
+from types import MappingProxyType
+
+import numpy as np
 from numba import njit
 
 from hybrid.boundary.states import COUPLED, ghost_state_row as _ghost_inline
 from hybrid.fluxes.adaptive import strong_jump
 from hybrid.fluxes.hllc import hllc_normal
 from hybrid.fluxes.reconstruction import characteristic_limit_cell as _char_inline
-from hybrid.fluxes.registry import flux_kernels
+from hybrid.fluxes.exact import exact
+from hybrid.fluxes.registry import REGISTRY
 from hybrid.pairs.limiters import bounded_phi, noise_floor, phi_by_index
+from hybrid.specialize import specialized
 
 NVAR = 3
+ROW0, ROW1 = np.int64(0), np.int64(1)
 
 #: called, not inlined, here: the characteristic limiter (an option) and the ghost states (two
 #: boundary rows a step) cost nothing at run time as calls, but inlined into the one kernel
-#: they took 7.6 s of its 21.3 s cold compile (sod_fv: 13.7 s now); same results, bit for bit
+#: they took 7.6 s of its 21.3 s cold compile
 characteristic_limit_cell = njit(cache=True)(_char_inline.py_func)
 ghost_state_row = njit(cache=True)(_ghost_inline.py_func)
 # (meshes with nonreflecting faces run through the general kernels of ``fv_fused``: their
 # incoming-wave increments need the cells' gradients before the faces)
+
+
+@njit(cache=True)
+def no_characteristic_limit(kind, bounded, offsets, nbr, geo, G, W, Wg, eps2, i, params,
+                            n, q, ch, lo, hi, gc):
+    """Stands in for ``characteristic_limit_cell`` in the kernels of runs that limit the
+    primitive variables (never called there): the limiter is not compiled into them."""
+
+
+@njit(cache=True)
+def no_array_flux(n, WL, WR, s, params, F):
+    """Stands in for the array flux in the kernel of the scalar-HLLC mode (never called)."""
 
 
 #: how ``_line_rates`` evaluates the face flux: through the registered array flux, or on
@@ -45,10 +63,11 @@ ARRAY, HLLC, ADAPTIVE = 0, 1, 2
 SCALAR_MODE = {"hllc": HLLC, "adaptive": ADAPTIVE}
 
 
-@njit(cache=True, inline="always")
-def _line_rates(flux, args):
+def _line_rates(args):
     """dU (n, 3) and the boundary faces' summed flux ``outflow`` (3,) of the 1D MUSCL(-Hancock)
-    scheme (module docstring). args = (stencil, limiter, faces, boundary, state, work, out):
+    scheme (module docstring), the template of the kernels ``LINE_RATES`` (compiled with the
+    globals FLUX, the array flux, and LIMIT_CHARACTERISTIC, the characteristic limiter or its
+    stand-in). args = (stencil, limiter, faces, boundary, state, work, out):
         stencil  = (offsets, nbr, wd, Minv, d, r)   (``Stencil``: two entries per cell)
         limiter  = (kind, bounded, characteristic, eps2)   (kind -1: no gradient, first order)
         faces    = (fi, fj, n, area, rL, rR), boundary = (bcell, bA, bn, barea, rB, btype, W_inflow)
@@ -108,7 +127,7 @@ def _line_rates(flux, args):
                 g *= a
             G[i, v, 0] = g
         if kind > 0 and characteristic:
-            characteristic_limit_cell(kind, bounded, st_offsets, nbr, r if bounded else d, G, W,
+            LIMIT_CHARACTERISTIC(kind, bounded, st_offsets, nbr, r if bounded else d, G, W,
                                       Wg, eps2, i, params, nv, q, ch, lo, hi, gc)
         if hancock:
             rho = W[i, 0]
@@ -168,7 +187,8 @@ def _line_rates(flux, args):
             ends[0, 0] = rhoL
             ends[0, 1] = uL
             ends[0, 2] = pL
-            ghost_state_row(ends, 0, bA, b, btype, W_inflow, ends, 1, gamma)
+            # (rows as int64, not literals: a literal 0 and 1 compiled a second copy, 0.9 s)
+            ghost_state_row(ends, ROW0, bA, b, btype, W_inflow, ends, ROW1, gamma)
             rhoR = ends[1, 0]
             uR = ends[1, 1]
             pR = ends[1, 2]
@@ -188,7 +208,7 @@ def _line_rates(flux, args):
             ends[1, 1] = uR
             ends[1, 2] = pR
             nv[0] = nk
-            flux(nv, ends[0], ends[1], 0.0, params, ends[2])
+            FLUX(nv, ends[0], ends[1], 0.0, params, ends[2])
             f0 = ak * ends[2, 0]
             f1 = ak * ends[2, 1]
             f2 = ak * ends[2, 2]
@@ -208,5 +228,18 @@ def _line_rates(flux, args):
             outflow[2] += f2
 
 
-#: the 1D rates of every registered flux, by name (``hybrid.fluxes.registry``)
-LINE_RATES = flux_kernels(_line_rates, parallel=False)
+def _array_flux(name):
+    """The array flux ``_line_rates`` calls for a registered flux: none in the HLLC mode, the
+    exact solver in the adaptive one (its strong jumps), else the flux itself."""
+    return {"hllc": no_array_flux, "adaptive": exact}.get(name, REGISTRY[name][0])
+
+
+#: the 1D rates by (registered flux name, characteristic limiting): one cached kernel each,
+#: compiled with only what the run calls (the HLLC and adaptive modes without the array
+#: HLLC, primitive limiting without the characteristic limiter: 8 s of the cold compile)
+LINE_RATES = MappingProxyType({
+    (name, characteristic): specialized(
+        _line_rates, name + ("__characteristic" if characteristic else ""),
+        {"FLUX": _array_flux(name), "LIMIT_CHARACTERISTIC": characteristic_limit_cell
+         if characteristic else no_characteristic_limit})
+    for name in REGISTRY for characteristic in (False, True)})

@@ -425,12 +425,11 @@ def limit_barth_jespersen(x, h, off, idx, period, kid, W, cen, centroid, grad):
                     grad[i, v, a] *= alpha
 
 
-@njit(cache=True, inline="always")
-def _exchange(flux, args):
+def _exchange(args):
     """The SPH-ALE exchange, fused: for every pair i < j of the symmetric CSR list,
 
         A_ij (+ |A_ij| (mu_i - mu_j) if ``corrected``), n = A/|A|, s = (v0_i + v0_j)/2 . n,
-        W_L, W_R (MUSCL along d_ij, as ``pair_states``), G = |A| flux(n, W_L, W_R; s),
+        W_L, W_R (MUSCL along d_ij, as ``pair_states``), G = |A| FLUX(n, W_L, W_R; s),
         acc[t, i] -= G,  acc[t, j] += G   (t = the thread's chunk of rows: no race)
         accw[t, i] += A . v0_ij, accw[t, j] -= A . v0_ij   (if ``want_w``).
 
@@ -505,7 +504,7 @@ def _exchange(flux, args):
                     nf += _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim,
                                       characteristic, params, positive, qd, qi, qj, cd, ci, cj,
                                       WL, WR)
-                flux(nv, WL, WR, sv, params, F)
+                FLUX(nv, WL, WR, sv, params, F)
                 add_pair_flux(acc, t, i, j, area, F)
         falls[t] = nf
     return falls.sum()
