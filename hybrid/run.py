@@ -400,9 +400,9 @@ class RunLoop:
             self.write_checkpoint(0.0)
         where = f"; last good state (t = {self.t:.6g}, step {self.step}) written to {self.run_dir}"
         if new is not None:
-            snap = self.scheme.snapshot(new)
-            parts = snap["parts"] if "parts" in snap else {"": snap}
-            try:
+            try:  # (the snapshot itself may fail: non-finite positions have no neighbours)
+                snap = self.scheme.snapshot(new)
+                parts = snap["parts"] if "parts" in snap else {"": snap}
                 bad = []
                 for part, kw in parts.items():
                     bad.append(self.writer.write_vtu(

@@ -4,7 +4,7 @@ Property-based (hypothesis, derandomized: the same examples every run). Each exa
 ``hybrid run`` in-process; sizes are capped (``time.max_steps`` = 3 given last) so that a run
 is short. Allowed outcomes: 0 (done), 4 (stopped at the step cap), 2 (bad input) or 3 (the
 guard) with exactly one ``hybrid: error:`` line on stderr; never a traceback, never exit 1
-(an internal error). The default suite runs FAST examples; ``pytest -m slow`` runs FULL.
+(an internal error). The default suite runs all EXAMPLES (about 20 s).
 """
 import contextlib
 import io
@@ -12,14 +12,13 @@ import string
 import tomllib
 from collections import Counter
 
-import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from conftest import CASES
 from hybrid.cli import main
 from hybrid.io.toml_write import dumps
 
-FAST, FULL = 120, 600
+EXAMPLES = 600
 BASES = {name: (CASES / f"{name}.toml").read_text() for name in ("sod_fv", "sod_sph_ale")}
 CAP = ["--set", "time.max_steps=3", "--no-progress"]
 
@@ -160,9 +159,4 @@ def fuzz(tmp_path, examples):
 
 
 def test_fuzzed_input_runs_or_is_one_line(tmp_path):
-    fuzz(tmp_path, FAST)
-
-
-@pytest.mark.slow
-def test_fuzzed_input_runs_or_is_one_line_full(tmp_path):
-    fuzz(tmp_path, FULL)
+    fuzz(tmp_path, EXAMPLES)

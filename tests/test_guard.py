@@ -79,6 +79,20 @@ def test_hybrid_blow_up_stops_with_the_guard(tmp_path, capsys):
         assert read_vtu(out / f"unphysical_{part}_{step:05d}.vtu").field_data["step"] == step
 
 
+def test_particles_with_non_finite_positions_stop_with_the_guard(tmp_path, capsys):
+    """A near-vacuum left state blows particles to x = nan in the first step; the offending
+    state cannot be written (no neighbours for nan), yet the run stops with the guard's one
+    line and keeps the last good state (found by the fuzz test: it raised from the k-d tree)."""
+    out = tmp_path / "nan"
+    code = main(["run", str(CASES / "sod_sph_ale.toml"), "--out", str(out), "--no-progress",
+                 "--set", "initial.left.rho=1e-06", "--set", "time.integrator='ssp_rk3'",
+                 "--set", "time.max_steps=3"])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if not ln.startswith("hybrid: comp")]
+    assert code == 3 and len(err) == 1, err
+    assert re.search(r"\(step 1\): particle \d+ at x = \(nan\) has a non-finite x", err[0]), err[0]
+    assert read_checkpoint(out).step == 0
+
+
 @pytest.mark.parametrize("setting, key", [("time.dt=0.05", "time.dt"),
                                           ("time.cfl=5", "time.cfl")])
 def test_blow_up_stops_with_the_guard_and_keeps_the_last_good_state(tmp_path, capsys, setting, key):
