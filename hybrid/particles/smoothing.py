@@ -71,9 +71,10 @@ def _solve_h(x, hg, hmax, off, idx, period, kid, support, target, method, tol, m
     flagged[i] = True when S_i(hmax_i) < target (the root lies beyond the candidates).
     """
     n, dim = x.shape
+    dist = np.empty(off[n])  # every particle's candidate distances (one allocation, not n)
     for i in prange(n):
         m = off[i + 1] - off[i]
-        r = np.empty(m)
+        r = dist[off[i]:off[i + 1]]
         for e in range(m):
             j = idx[off[i] + e]
             r2 = 0.0

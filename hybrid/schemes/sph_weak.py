@@ -235,10 +235,12 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
     neighbours at any h <= hmax (``shaped_neighbours`` compacts them)."""
     n, dim = x.shape
     C = norm(dim, kid)
+    dist = np.empty(off[n])  # the candidates' distances and indices: one allocation, not 2n
+    cand = np.empty(off[n], dtype=np.int64)
     for i in prange(n):
         k = off[i + 1] - off[i]
-        r = np.empty(k)
-        jj = np.empty(k, dtype=np.int64)
+        r = dist[off[i]:off[i + 1]]
+        jj = cand[off[i]:off[i + 1]]
         c = 0
         nc = 0
         for e in range(k):
