@@ -2,7 +2,7 @@
 and restarting from its last checkpoint (or from scratch, if it had none yet) each time ends
 in the same final state, history and snapshots as an uninterrupted run.
 
-The default suite kills KILLS_FAST times; ``pytest -m slow`` KILLS_FULL (20) times.
+The default suite kills KILLS (20) times, about 30 s of kills.
 """
 import os
 import random
@@ -13,16 +13,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from conftest import CASES, ROOT
 from hybrid.io.checkpoint import read_checkpoint
 from hybrid.io.output import read_collection, read_history, read_snapshots, read_vtu
 
-KILLS_FAST, KILLS_FULL = 3, 20
+KILLS = 20
+#: each kill lands DELAY seconds after its run started (uniform; ~1.3 s of each go to
+#: starting Python and loading the kernels, so a run advances ~0.3 s between kills)
+DELAY = (0.3, 2.2)
 #: about 8200 steps of ~2 ms with the output (the 1D kernel, one thread), a snapshot every
-#: ~400 steps and a checkpoint every 20: an uninterrupted run (~18 s here) outlasts the kills'
-#: summed delays (<= 4 s each), so that every kill lands on a live process, restarted or not
+#: ~400 steps and a checkpoint every 20: an uninterrupted run (~18 s here) outlasts what the
+#: killed runs advance in all (~20 x 0.3 s), so that every kill lands on a live process
 SETTINGS = ["mesh.cells=[15000]", "output.snapshots=20", "output.checkpoint_steps=20",
             "output.checkpoint_seconds=0"]
 
@@ -70,7 +72,7 @@ def killed_and_restarted(tmp_path, kills, seed):
     for _ in range(kills):
         restarts += (out / "checkpoint.h5").exists()
         p = hybrid_run(command(out))
-        time.sleep(rng.uniform(0.5, 4.0))
+        time.sleep(rng.uniform(*DELAY))
         p.send_signal(signal.SIGKILL)
         p.wait()
         hits += p.returncode == -signal.SIGKILL
@@ -108,9 +110,4 @@ def run_kill_test(tmp_path, kills, seed):
 
 
 def test_killed_runs_restart_to_the_same_result(tmp_path):
-    run_kill_test(tmp_path, KILLS_FAST, seed=1)
-
-
-@pytest.mark.slow
-def test_killed_runs_restart_to_the_same_result_full(tmp_path):
-    run_kill_test(tmp_path, KILLS_FULL, seed=2)
+    run_kill_test(tmp_path, KILLS, seed=2)
