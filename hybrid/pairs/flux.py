@@ -70,7 +70,7 @@ def _pair_fluxes(args):
         F = np.zeros(nvar)
         area = unit_normal(A, k, n)
         if area > 0.0:
-            FLUX(n, WL[k], WR[k], s[k], params, F)
+            FLUX(n, WL[k], WR[k], s[k], params, F)  # noqa: F821 (a global of each compiled copy)
         for v in range(nvar):
             G[k, v] = area * F[v]
 

@@ -154,7 +154,7 @@ def _face_fluxes(args):
                 for q in range(nk.shape[0]):
                     nk[q] = bn[b, q]
                 a = barea[b]
-            FLUX(nk, WL, WR[0], 0.0, params, Fk)
+            FLUX(nk, WL, WR[0], 0.0, params, Fk)  # noqa: F821 (a global of each compiled copy)
             for v in range(nvar):
                 F[k, v] = a * Fk[v]
 

@@ -127,8 +127,9 @@ def _line_rates(args):
                 g *= a
             G[i, v, 0] = g
         if kind > 0 and characteristic:
-            LIMIT_CHARACTERISTIC(kind, bounded, st_offsets, nbr, r if bounded else d, G, W,
-                                      Wg, eps2, i, params, nv, q, ch, lo, hi, gc)
+            LIMIT_CHARACTERISTIC(kind, bounded, st_offsets, nbr,  # noqa: F821 (a global)
+                                 r if bounded else d, G, W, Wg, eps2, i, params, nv, q, ch,
+                                 lo, hi, gc)
         if hancock:
             rho = W[i, 0]
             u = W[i, 1]
@@ -208,7 +209,7 @@ def _line_rates(args):
             ends[1, 1] = uR
             ends[1, 2] = pR
             nv[0] = nk
-            FLUX(nv, ends[0], ends[1], 0.0, params, ends[2])
+            FLUX(nv, ends[0], ends[1], 0.0, params, ends[2])  # noqa: F821 (a global)
             f0 = ak * ends[2, 0]
             f1 = ak * ends[2, 1]
             f2 = ak * ends[2, 2]

@@ -504,7 +504,7 @@ def _exchange(args):
                     nf += _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim,
                                       characteristic, params, positive, qd, qi, qj, cd, ci, cj,
                                       WL, WR)
-                FLUX(nv, WL, WR, sv, params, F)
+                FLUX(nv, WL, WR, sv, params, F)  # noqa: F821 (a global of each compiled copy)
                 add_pair_flux(acc, t, i, j, area, F)
         falls[t] = nf
     return falls.sum()
