@@ -50,6 +50,28 @@ def _paragraph(doc) -> str:
     return re.sub(r"\bseed\b", "paper", re.sub(r"\bThe seed's\b", "The paper's", text))
 
 
+def choices(p) -> tuple:
+    """The accepted values of a key checked by ``hybrid.io.params.one_of`` (else ``()``)."""
+    check = p.check
+    if check is None or check.__qualname__ != "one_of.<locals>.check":
+        return ()
+    return tuple(check.__closure__[check.__code__.co_freevars.index("choices")].cell_contents)
+
+
+def _names_all(doc: str, values) -> bool:
+    """Whether every value is named in ``doc`` as a word of its own."""
+    return all(re.search(rf"(?<![\w-]){re.escape(str(v))}(?![\w-])", doc) for v in values)
+
+
+def _doc(p) -> str:
+    """The key's doc, with its accepted values appended when the doc does not name them all."""
+    doc = p.doc
+    values = choices(p)
+    if values and not _names_all(doc, values):
+        doc = f"{doc} (one of {', '.join(f'`{v}`' for v in values)})"
+    return doc
+
+
 def _table(params: dict, skip=()) -> list[str]:
     if not [k for k in params if k not in skip]:
         return ["No parameters."]
@@ -57,7 +79,7 @@ def _table(params: dict, skip=()) -> list[str]:
     for key, p in params.items():
         if key in skip:
             continue
-        doc = p.doc.replace("|", "\\|") if p.doc else ""
+        doc = _doc(p).replace("|", "\\|")
         rows.append(f"| `{key}` | {_kind(p.kind)} | {_default(p)} | {doc} |")
     return rows
 

@@ -31,9 +31,28 @@ def test_every_key_of_every_registry_is_in_the_reference():
                 assert f"| `{key}` |" in text, (title, key)
 
 
+def test_every_accepted_value_of_a_key_is_in_its_row():
+    """A key that takes one of a few values (``one_of``) lists them in its row of
+    docs/case-keys.md, whether its doc names them or the generator appends them."""
+    text = (DOCS / "case-keys.md").read_text(encoding="utf-8")
+    sections = dict(block.partition("\n")[::2] for block in text.split("\n## ")[1:])
+    checked = 0
+    for title, _, params, skip in docs.registries():
+        rows = {line.split("|")[1].strip(): line for line in sections[title].splitlines()
+                if line.startswith("| `")}
+        for key, p in params.items():
+            values = docs.choices(p)
+            if key in skip or not values:
+                continue
+            checked += 1
+            assert docs._names_all(rows[f"`{key}`"], values), (title, key, values)
+    assert checked >= 20  # the physics, mesh, time, scheme and coupling choices
+
+
 def _registered_names():
     from hybrid.ale import TRANSPORTS
-    from hybrid.fluxes import FLUXES
+    from hybrid.boundary.spec import NAMED, TABLES
+    from hybrid.fluxes.registry import REGISTRY
     from hybrid.fluxes.reconstruction import LIMITERS
     from hybrid.initial import INITIAL_CONDITIONS
     from hybrid.particles.kernels import KERNELS
@@ -41,7 +60,8 @@ def _registered_names():
     from hybrid.schemes.sph_ale import LIMITERS as PAIR_LIMITERS
     from hybrid.time import INTEGRATORS
 
-    return {"schemes.md": list(SCHEMES), "fluxes.md": [*FLUXES, *LIMITERS, *PAIR_LIMITERS],
+    return {"schemes.md": list(SCHEMES), "fluxes.md": [*REGISTRY, *LIMITERS, *PAIR_LIMITERS],
+            "boundaries.md": [*NAMED, *TABLES],
             "particles.md": list(KERNELS), "time.md": list(INTEGRATORS),
             "ale.md": list(TRANSPORTS), "case-keys.md": list(INITIAL_CONDITIONS)}
 
