@@ -54,6 +54,8 @@ AXES = "xyz"
 CMAP = "viridis"
 UNITS = {"density": "rho", "velocity": "v", "pressure": "p", "internal_energy": "e",
          "radial_velocity": "u_r"}
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "h", "<", ">")
+LINE_STYLES = ("-", "--", "-.", ":")
 RUN_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown",
                "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
@@ -135,22 +137,46 @@ class Frame:
             out.append(f"{n} {p.kind}")
         return " + ".join(out)
 
-    def describe(self) -> str:
-        """Scheme, flux (and limiter / form), resolution: the legend of a run."""
+    def describe(self, brief: bool = False) -> str:
+        """Scheme, flux (and limiter / form), resolution: the legend of a run; a hybrid run
+        names the scheme of each region ('hybrid (cells: fv, hllc, ...; particles: ...)'),
+        with ``brief`` only the scheme and flux of each region (a legend entry)."""
         pv = self.provenance
-        bits = [pv.get("scheme", "")]
-        for key in ("flux", "limiter", "form", "transport"):
-            if pv.get(key) and pv.get(key) != "none":
-                bits.append(pv[key])
-        if pv.get("order") == "1":
-            bits.append("1st order")
-        if pv.get("smoothing") and pv.get("scheme", "").startswith("sph") and "flux" not in pv:
-            bits.append(f"{pv['smoothing']} h")
-        return ", ".join(b for b in bits if b) + f", {self.resolution()}"
+        if pv.get("scheme") == "hybrid":
+            regions = []
+            for region in ("cells", "particles"):
+                sub = {k[len(region) + 1:]: v for k, v in pv.items() if k.startswith(region + "_")}
+                if brief:
+                    sub = {k: v for k, v in sub.items() if k in ("scheme", "flux")}
+                if sub:
+                    regions.append(f"{region}: {_scheme_bits(sub)}")
+            head = f"hybrid ({'; '.join(regions)})" if regions else "hybrid"
+            return f"{head}, {self.resolution()}"
+        return f"{_scheme_bits(pv)}, {self.resolution()}"
 
     def heading(self) -> str:
         version = self.provenance.get("version", hybrid.__version__)
-        return f"{self.title}\n{self.describe()}, t = {self.time:.4g}, hybrid {version}"
+        return f"{self.title}\n" + _wrap(f"{self.describe()}, t = {self.time:.4g}, hybrid {version}")
+
+
+def _wrap(line: str, width: int = 90) -> str:
+    """A long title line broken into lines of at most ``width`` characters (at spaces)."""
+    import textwrap
+
+    return textwrap.fill(line, width, break_on_hyphens=False)
+
+
+def _scheme_bits(pv: dict) -> str:
+    """'fv, adaptive, barth_jespersen': scheme, flux, limiter, form, transport of a provenance."""
+    bits = [pv.get("scheme", "")]
+    for key in ("flux", "limiter", "form", "transport"):
+        if pv.get(key) and pv.get(key) != "none":
+            bits.append(pv[key])
+    if pv.get("order") == "1":
+        bits.append("1st order")
+    if pv.get("smoothing") and pv.get("scheme", "").startswith("sph") and "flux" not in pv:
+        bits.append(f"{pv['smoothing']} h")
+    return ", ".join(b for b in bits if b)
 
 
 def _period_shift(x, lo, hi) -> np.ndarray:
@@ -325,6 +351,24 @@ def _geometry(frames):
     return lo, hi, axes
 
 
+def _map_box(frames, lo, hi, axes):
+    """The drawn box of a map: the points' extent with half a particle size added on the
+    axes where particles reach its edge (their own cells extend that far: a periodic box of
+    particles is drawn whole)."""
+    lo, hi = np.array(lo, float), np.array(hi, float)
+    for fr in frames:
+        for p in fr.parts:
+            if p.kind != "particles" or not len(p.x):
+                continue
+            half = 0.5 * float(np.median(p.size))
+            for k in axes:
+                if p.x[:, k].min() <= lo[k] + 1e-9 * half:
+                    lo[k] = min(lo[k], p.x[:, k].min() - half)
+                if p.x[:, k].max() >= hi[k] - 1e-9 * half:
+                    hi[k] = max(hi[k], p.x[:, k].max() + half)
+    return lo, hi
+
+
 def _exact_line(exact, t, lo, hi, axis, ncoord, n=2001):
     xs = np.linspace(lo[axis], hi[axis], n)
     coords = np.tile(0.5 * (lo + hi)[:ncoord], (n, 1))
@@ -369,39 +413,47 @@ def profiles(runs, path=None, fields=DEFAULT_FIELDS, axis: int | None = None,
     fig, axs = _panels(len(present))
     ex = frames[0]
     ref = _exact_line(ex.exact, ex.time, lo, hi, axis, ncoord) if ex.exact is not None else None
-    labels = labels or [fr.describe() for fr in frames]
+    single = len(frames) == 1 and labels is None  # the title describes the run
+    labels = labels or [_wrap(fr.describe(brief=True), 60) for fr in frames]
     for ax, name in zip(axs, present):
-        unit = None
+        unit, shown = None, []  # shown: (x, values) drawn, to fit the y range to xlim
         if ref is not None and name in ref[1]:
-            ax.plot(ref[0], _component(ref[1][name], axis), "k-", lw=0.9, label="exact", zorder=1)
+            exact_values = _component(ref[1][name], axis)
+            ax.plot(ref[0], exact_values, "k-", lw=0.9, label="exact", zorder=1)
+            shown.append((ref[0], exact_values))
         for k, (fr, lab) in enumerate(zip(frames, labels)):
             colour = RUN_COLOURS[k % len(RUN_COLOURS)]
             both = len({p.kind for p in fr.parts}) > 1
             for a, c in fr.interfaces:
                 if a == axis:
-                    ax.axvline(c, color=colour, ls=":", lw=1.0, label=f"{lab}: interface")
+                    ax.axvline(c, color=colour, ls=":", lw=1.0,
+                               label="interface" if single else f"{lab}: interface")
             for p in fr.parts:
                 if name not in p.fields:
                     continue
-                plab = f"{lab}: {p.kind}" if both else lab
+                plab = (p.kind if single else f"{lab}: {p.kind}") if both else lab
                 v = p.fields[name]
                 unit = _label(name, v, axis)
                 vals = _component(v, axis)
+                shown.append((p.x[:, axis], vals))
                 edges = _edges_1d(p, axis) if len(axes) == 1 else None
-                if edges is not None:
+                if edges is not None:  # each run its own line style: overlaid runs stay visible
                     order, e = edges
-                    ax.stairs(vals[order], e, color=colour, lw=1.2, label=plab, baseline=None)
+                    ax.stairs(vals[order], e, color=colour, lw=1.2, label=plab, baseline=None,
+                              ls=LINE_STYLES[k % len(LINE_STYLES)], zorder=3.0 - 0.1 * k)
                     continue
                 order = np.argsort(p.x[:, axis], kind="stable")
                 n = len(vals)
                 ms = 4.0 if n < 100 else 3.0 if n < 300 else 2.0 if n < 1500 else 1.0
-                ax.plot(p.x[order, axis], vals[order], ls="none", marker="o", ms=ms, mfc="none",
-                        mew=0.8, color=colour, label=plab, rasterized=n > 3000,
-                        alpha=0.6 if n > 3000 else 1.0)
+                ax.plot(p.x[order, axis], vals[order], ls="none", marker=MARKERS[k % len(MARKERS)],
+                        ms=ms + (0.8 * k if len(frames) > 1 else 0.0), mfc="none", mew=0.8,
+                        color=colour, label=plab, rasterized=n > 3000, alpha=0.6 if n > 3000 else 1.0,
+                        zorder=3.0 - 0.1 * k)  # the first run on top
         ax.set_xlabel(AXES[axis])
         ax.set_ylabel(unit or _label(name))
         if xlim is not None:
             ax.set_xlim(*xlim)
+            _fit_y(ax, shown, xlim)
         ax.grid(alpha=0.3)
     spare = fig.axes[len(present)] if len(fig.axes) > len(present) else None
     if spare is not None:  # an odd number of panels: the legend takes the empty one
@@ -415,6 +467,16 @@ def profiles(runs, path=None, fields=DEFAULT_FIELDS, axis: int | None = None,
                            f"{_common_title([f.title for f in frames])}, t = {t:.4g}, "
                            f"hybrid {hybrid.__version__}"))
     return _finish(fig, path)
+
+
+def _fit_y(ax, shown, xlim) -> None:
+    """The y range of the values drawn inside xlim (5% margin), not of the whole run."""
+    inside = [v[(x >= xlim[0]) & (x <= xlim[1])] for x, v in shown]
+    inside = np.concatenate([v for v in inside if len(v)]) if any(len(v) for v in inside) else []
+    if len(inside):
+        lo, hi = float(np.min(inside)), float(np.max(inside))
+        pad = 0.05 * (hi - lo) if hi > lo else 0.05 * max(abs(hi), 1.0)
+        ax.set_ylim(lo - pad, hi + pad)
 
 
 def _common_title(titles) -> str:
@@ -535,6 +597,7 @@ def maps(run, path=None, fields=MAP_FIELDS, cmap=CMAP, pixels: int = 700,
     if len(axes) != 2:
         raise CaseError(f"maps need a 2D run (this one spans axes {[AXES[k] for k in axes]})")
     a, b = axes
+    lo, hi = _map_box([fr], lo, hi, axes)
     present = [f for f in fields if any(_has(p, f) for p in fr.parts)]
     ext_a, ext_b = hi[a] - lo[a], hi[b] - lo[b]
     wide = ext_a >= 2.0 * ext_b
@@ -808,7 +871,7 @@ def time_series(run, path=None, field_name: str = "density", times=None, max_map
         ax.set_ylabel(_label(field_name))
         ax.grid(alpha=0.3)
         fig.suptitle(title or f"{frames[-1].title}: {len(frames)} snapshots\n"
-                     f"{frames[-1].describe()}, hybrid {frames[-1].provenance.get('version', hybrid.__version__)}")
+                     + _wrap(f"{frames[-1].describe()}, hybrid {frames[-1].provenance.get('version', hybrid.__version__)}"))
         return _finish(fig, path)
     if len(axes) != 2:
         raise CaseError("time series of 3D runs: plot slices of single snapshots (slice_z)")
@@ -816,6 +879,7 @@ def time_series(run, path=None, field_name: str = "density", times=None, max_map
         pick = np.unique(np.round(np.linspace(0, len(frames) - 1, max_maps)).astype(int))
         frames = [frames[k] for k in pick]
     a, b = axes
+    lo, hi = _map_box(frames, lo, hi, axes)
     vals = np.concatenate([_field_values(p, field_name) for fr in frames for p in fr.parts
                            if field_name in p.fields])
     norm = Normalize(float(vals.min()), float(vals.max()))
@@ -834,8 +898,8 @@ def time_series(run, path=None, field_name: str = "density", times=None, max_map
         ax.set_xlabel(AXES[a])
     axs[0].set_ylabel(AXES[b])
     fig.colorbar(m, ax=list(axs), label=_label(field_name), fraction=0.02, pad=0.01)
-    fig.suptitle(title or f"{frames[-1].title}\n{frames[-1].describe()}, hybrid "
-                 f"{frames[-1].provenance.get('version', hybrid.__version__)}")
+    fig.suptitle(title or f"{frames[-1].title}\n" + _wrap(
+        f"{frames[-1].describe()}, hybrid {frames[-1].provenance.get('version', hybrid.__version__)}"))
     return _finish(fig, path)
 
 
@@ -850,14 +914,18 @@ def fitted_order(N, err) -> tuple[float, float]:
 def convergence(series: dict, path=None, title: str = "convergence", ylabel: str = "L1(rho)",
                 xlabel: str = "N (points per unit length)"):
     """L1 against N of each series ``{label: (N, L1)}`` on log axes, each with its fitted
-    order (dashed line, order in the legend)."""
+    order (dashed line, order in the legend). Each series has its own marker, open and
+    larger than the one before, so that series that coincide (e.g. two limiters equal in
+    1D) stay visible."""
     fig = Figure(figsize=(6.2, 4.6), layout="constrained")
     ax = fig.subplots()
     for k, (label, (N, err)) in enumerate(series.items()):
         colour = RUN_COLOURS[k % len(RUN_COLOURS)]
         N, err = np.asarray(N, float), np.asarray(err, float)
         p, c = fitted_order(N, err)
-        ax.loglog(N, err, "o", color=colour, label=f"{label}: order {p:.2f}")
+        ax.loglog(N, err, ls="none", marker=MARKERS[k % len(MARKERS)], ms=5.0 + 1.5 * k,
+                  mfc=colour if k == 0 else "none", mew=1.3, color=colour,
+                  label=f"{label}: order {p:.2f}")
         NN = np.geomspace(N.min(), N.max(), 20)
         ax.loglog(NN, np.exp(c) * NN ** -p, "--", color=colour, lw=1.0)
     from matplotlib.ticker import NullFormatter, ScalarFormatter

@@ -326,6 +326,25 @@ def test_convergence_fits_the_order(tmp_path):
     check_png(path)
     fig = P.convergence({"a": (N, 3.0 * N ** -1.5)})
     assert fig.axes[0].get_legend().get_texts()[0].get_text() == "a: order 1.50"
+    # two series that coincide (two limiters equal in 1D) both stay visible: own markers,
+    # the later one open and larger
+    same = P.convergence({"mc": (N, N ** -1.0), "barth_jespersen": (N, N ** -1.0)})
+    first, second = [ln for ln in same.axes[0].get_lines() if ln.get_linestyle() == "None"]
+    assert first.get_marker() != second.get_marker()
+    assert second.get_markerfacecolor() == "none" and second.get_markersize() > first.get_markersize()
+
+
+def test_profiles_fit_the_y_range_to_xlim(tmp_path):
+    """With ``xlim`` the y range is that of the values drawn inside it (and of the exact
+    line there), 5% margin: a zoom on a small jump is not flattened by the whole tube."""
+    d = tmp_path / "run"
+    x = (np.arange(100) + 0.5) / 100
+    with RunWriter(d, PROV) as w:
+        w.snapshot(0.2, 1, x, None, point_data={"density": np.where(x < 0.5, 10.0 * x, 1.0 + 0.1 * x)})
+    ax = P.profiles(d, fields=("density",), xlim=(0.6, 0.9)).axes[0]
+    inside = 1.0 + 0.1 * x[(x >= 0.6) & (x <= 0.9)]
+    pad = 0.05 * (inside.max() - inside.min())
+    np.testing.assert_allclose(ax.get_ylim(), (inside.min() - pad, inside.max() + pad), rtol=1e-12)
 
 
 def test_frames_from_a_result_without_files():
@@ -367,11 +386,13 @@ def test_hybrid_plot_draws_both_regions_and_the_interface(tmp_path, case, over, 
     if case == "sod_hybrid":
         check_png(out / "profiles.png")
         ax = P.profiles(fr).axes[0]
-        [edge] = [ln for ln in ax.get_lines() if ln.get_label().endswith(": interface")]
+        # one run: the title describes it, the legend names the regions
+        assert "cells: fv, hllc" in fr.heading() and "particles: sph-ale, hllc" in fr.heading()
+        [edge] = [ln for ln in ax.get_lines() if ln.get_label() == "interface"]
         assert np.allclose(edge.get_xdata(), interface)
-        [steps] = [c for c in ax.patches if c.get_label().endswith(": cells")]
+        [steps] = [c for c in ax.patches if c.get_label() == "cells"]
         assert np.allclose(steps.get_data().edges[[0, -1]], [0.0, interface])
-        [marks] = [ln for ln in ax.get_lines() if ln.get_label().endswith(": particles")]
+        [marks] = [ln for ln in ax.get_lines() if ln.get_label() == "particles"]
         assert len(marks.get_xdata()) == counts[1] and marks.get_xdata().min() > interface
     else:
         check_png(out / "maps.png")
