@@ -219,8 +219,9 @@ def _sph_findings(ctx):
     ax.semilogy(list(weak), list(weak.values()), "s-", label="standard (sph-weak)")
     ax.semilogy(list(ren), list(ren.values()), "o-", label="renormalized")
     ax.set_xlabel("dx / h")
-    ax.set_ylabel("plateau error")
-    ax.set_title("Fig. 3 of the paper: Sod, 400 particles", fontsize="medium")
+    ax.set_ylabel("plateau error (mean relative error of p, u)")
+    ax.set_title(f"Fig. 3 of the paper: Sod, 400 particles, variable h, t = 0.2\n"
+                 f"sph-weak vs sph-renormalized, hybrid {hybrid.__version__}", fontsize="medium")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     ctx.figure("The paper's Fig. 3: plateau error of Sod against dx/h", "sph_fig3.png", fig)
@@ -539,10 +540,12 @@ CHECKS: tuple[Check, ...] = (
           T + ">= 0.75 (the shock-tube order target)"),
     Check(FV, "Planar Sod, 9372 triangles: L1(rho) / 1D at the same N", "fv_planar_2d", "ratio", "<=", 1.5,
           T + "<= 1.5x"),
+    Check(FV, "Planar Sod, 9372 triangles: L1(rho)", "fv_planar_2d", "density", "~", (1.44e-3, 0.01), R),
     Check(FV, "Planar Sod, triangles: mean |v_perp| / axial L1(u)", "fv_planar_2d", "transverse_over_axial",
           "<", 1.0, E + "the exact flow has no v_perp: below the scheme's own axial error"),
     Check(FV, "Planar Sod, 47962 tetrahedra: L1(rho) / 1D at the same N", "fv_planar_3d", "ratio", "<=", 1.5,
           T + "<= 1.5x"),
+    Check(FV, "Planar Sod, 47962 tetrahedra: L1(rho)", "fv_planar_3d", "density", "~", (2.98e-3, 0.01), R),
     Check(FV, "Planar Sod, tetrahedra: mean |v_perp| / axial L1(u)", "fv_planar_3d", "transverse_over_axial",
           "<", 1.0, E + "the exact flow has no v_perp: below the scheme's own axial error"),
     Check(FV, "Planar Sod, tetrahedra: max drift", "fv_planar_3d", "drift", "<=", 1e-12,
@@ -572,6 +575,10 @@ CHECKS: tuple[Check, ...] = (
           "ratio", "<=", 1.2, T + "<= 1.2 (paper §3.3: 8 neighbours suffice)"),
     Check(SPH, "2D planar Sod: renormalized neighbours", "sph_neighbours", "ren_neighbours", "<=", 10.0,
           P + "paper §3.3: about 8"),
+    *(Check(SPH, f"2D planar Sod: {name} L1(rho)", "sph_neighbours", key, "~", (v, 0.01), R)
+      for name, key, v in (("renormalized, 8 neighbours,", "ren_density", 3.55e-3),
+                           ("sph-weak, 24 neighbours,", "std_density", 4.03e-3))),
+    Check(SPH, "2D planar Sod: sph-weak neighbours", "sph_neighbours", "std_neighbours", "~", (24.0, 0.01), R),
     Check(SPH, "2D planar Sod: renormalized max |v_y|", "sph_neighbours", "transverse", "<=", 1e-3,
           E + "planar flow (exact v_y = 0)"),
     Check(SPH, "Isotropic 8-neighbour kernel, lattice compressed 2.1x: growth / undeformed", "sph_stability",
@@ -616,6 +623,8 @@ CHECKS: tuple[Check, ...] = (
           T + "within 2%"),
     Check(ALE, "Sedov 2D: max drift", "ale_sedov", "drift", "<=", 1e-12, E + "conservation to round-off"),
     Check(ALE, "Kelvin-Helmholtz 64^2: M(2) / M(0.5)", "ale_kh", "growth_64", ">", 3.0, T + "grows"),
+    Check(ALE, "Kelvin-Helmholtz 64^2: growth rate of ln M, 0.5 <= t <= 1.5", "ale_kh", "rate_64", "~",
+          (1.33, 0.01), R + " (McNally et al.'s: 2.66)"),
     Check(ALE, "Kelvin-Helmholtz 64^2: drift", "ale_kh", "drift_64", "<=", 1e-12, E + "conservation to round-off"),
     *(Check(ALE, f"Kelvin-Helmholtz 64^2: M/M_ref at t = {t:g}", "ale_kh", f"ratio_64_{t:g}", "~", (v, 0.02),
             P + "McNally et al. 2012 reference; value " + R) for t, v in ((0.5, 0.791), (1.0, 0.434), (1.5, 0.223))),
