@@ -159,6 +159,16 @@ class Frame:
         return f"{self.title}\n" + _wrap(f"{self.describe()}, t = {self.time:.4g}, hybrid {version}")
 
 
+def _titled(title: str | None, fr: "Frame", when: bool = True) -> str | None:
+    """A title given by the caller, with the run's description line (scheme, flux,
+    resolution, time if ``when``, version) below it; None without a title."""
+    if not title:
+        return None
+    version = fr.provenance.get("version", hybrid.__version__)
+    at = f", t = {fr.time:.4g}" if when else ""
+    return f"{title}\n" + _wrap(f"{fr.describe()}{at}, hybrid {version}")
+
+
 def _wrap(line: str, width: int = 90) -> str:
     """A long title line broken into lines of at most ``width`` characters (at spaces)."""
     import textwrap
@@ -463,7 +473,9 @@ def profiles(runs, path=None, fields=DEFAULT_FIELDS, axis: int | None = None,
     else:
         axs[0].legend(fontsize="small")
     t = frames[0].time
-    fig.suptitle(title or (frames[0].heading() if len(frames) == 1 else
+    fig.suptitle(_titled(title, frames[0]) if title and len(frames) == 1 else
+                 f"{title}, hybrid {hybrid.__version__}" if title else
+                 (frames[0].heading() if len(frames) == 1 else
                            f"{_common_title([f.title for f in frames])}, t = {t:.4g}, "
                            f"hybrid {hybrid.__version__}"))
     return _finish(fig, path)
@@ -618,7 +630,7 @@ def maps(run, path=None, fields=MAP_FIELDS, cmap=CMAP, pixels: int = 700,
         _mark_interfaces(ax, fr, a, b)
         if m is not None:
             fig.colorbar(m, ax=ax, label=_map_label(fr.parts, name), fraction=0.04, pad=0.015)
-    fig.suptitle(title or fr.heading())
+    fig.suptitle(_titled(title, fr) or fr.heading())
     return _finish(fig, path)
 
 
@@ -700,7 +712,7 @@ def slice_z(run, path=None, field_name: str = "density", z: float | None = None,
     ax.set_ylabel("y")
     ax.set_title(f"{_label(field_name)} on the plane z = {z:.4g}")
     fig.colorbar(m, ax=ax, label=_label(field_name), shrink=0.9)
-    fig.suptitle(title or fr.heading())
+    fig.suptitle(_titled(title, fr) or fr.heading())
     return _finish(fig, path)
 
 
@@ -773,7 +785,7 @@ def radial(run, path=None, nbins: int = 120, title: str | None = None):
         ax.set_ylabel(_label(n))
         ax.grid(alpha=0.3)
     axs[0].legend(fontsize="small")
-    fig.suptitle(title or fr.heading())
+    fig.suptitle(_titled(title, fr) or fr.heading())
     return _finish(fig, path)
 
 
@@ -870,7 +882,7 @@ def time_series(run, path=None, field_name: str = "density", times=None, max_map
         ax.set_xlabel(AXES[axis])
         ax.set_ylabel(_label(field_name))
         ax.grid(alpha=0.3)
-        fig.suptitle(title or f"{frames[-1].title}: {len(frames)} snapshots\n"
+        fig.suptitle(_titled(title, frames[-1], when=False) or f"{frames[-1].title}: {len(frames)} snapshots\n"
                      + _wrap(f"{frames[-1].describe()}, hybrid {frames[-1].provenance.get('version', hybrid.__version__)}"))
         return _finish(fig, path)
     if len(axes) != 2:
@@ -898,7 +910,7 @@ def time_series(run, path=None, field_name: str = "density", times=None, max_map
         ax.set_xlabel(AXES[a])
     axs[0].set_ylabel(AXES[b])
     fig.colorbar(m, ax=list(axs), label=_label(field_name), fraction=0.02, pad=0.01)
-    fig.suptitle(title or f"{frames[-1].title}\n" + _wrap(
+    fig.suptitle(_titled(title, frames[-1], when=False) or f"{frames[-1].title}\n" + _wrap(
         f"{frames[-1].describe()}, hybrid {frames[-1].provenance.get('version', hybrid.__version__)}"))
     return _finish(fig, path)
 

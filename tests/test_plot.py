@@ -3,6 +3,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
+import hybrid
 from hybrid.errors import CaseError
 from hybrid.io.output import RunWriter, read_vtu
 from hybrid import plot as P
@@ -406,3 +407,17 @@ def test_hybrid_plot_draws_both_regions_and_the_interface(tmp_path, case, over, 
         x0, x1 = img.get_extent()[:2]
         xs = x0 + (np.arange(a.shape[1]) + 0.5) * (x1 - x0) / a.shape[1]
         assert a[:, xs < interface - 1e-9].mask.all() and not a[:, xs > interface + 0.1].mask.any()
+
+
+def test_a_given_title_keeps_the_runs_scheme_flux_and_version(tmp_path):
+    """A caller's title (a notebook's) replaces the case title, not the line naming the
+    scheme, flux, resolution and version; several runs keep the version (the legend names
+    the schemes)."""
+    d = tmp_path / "run"
+    x = (np.arange(10) + 0.5) / 10
+    with RunWriter(d, {**PROV, "flux": "hllc"}) as w:
+        w.snapshot(0.2, 1, x, None, point_data={"density": 1.0 + x})
+    one = P.profiles(d, fields=("density",), title="my title")._suptitle.get_text()
+    assert one.splitlines() == ["my title", f"test, hllc, 10 particles, t = 0.2, hybrid {hybrid.__version__}"]
+    two = P.profiles([d, d], fields=("density",), title="two")._suptitle.get_text()
+    assert two == f"two, hybrid {hybrid.__version__}"
