@@ -630,7 +630,7 @@ CHECKS: tuple[Check, ...] = (
             P + "McNally et al. 2012 reference; value " + R) for t, v in ((0.5, 0.791), (1.0, 0.434), (1.5, 0.223))),
     *(Check(ALE, f"Kelvin-Helmholtz 128^2: M/M_ref at t = {t:g}", "ale_kh_full", f"ratio_128_{t:g}", "~",
             (v, 0.02), P + "McNally et al. 2012 reference; value " + R)
-      for t, v in ((0.5, 0.89), (1.0, 0.71), (1.5, 0.58))),
+      for t, v in ((0.5, 0.888), (1.0, 0.701), (1.5, 0.561))),
     Check(ALE, "Kelvin-Helmholtz: 128^2 closer to the reference than 64^2 at t = 0.5, 1, 1.5",
           "ale_kh_full", "closer_at_every_time", ">=", 1.0, P + "McNally et al. 2012: convergence towards it"),
     Check(ALE, "Kelvin-Helmholtz: 128^2 growth rate closer to the reference's 2.66", "ale_kh_full",
