@@ -729,16 +729,20 @@ def run_validation(quick=False, out_dir="runs/validate", only=None, log=print) -
             outcomes.append(Outcome(c, v, c.passes(v)))
         elif c.study in errors or f"{c.study}_full" in errors or (c.study in results):
             outcomes.append(Outcome(c, None, False))  # failed, or the key is missing
-    report = write_report(out_dir, quick, studies, outcomes, timing, errors, ctx.figures, results)
+    report = write_report(out_dir, quick, studies, outcomes, timing, errors, ctx.figures, results,
+                          selected=bool(only))
     return {"outcomes": outcomes, "errors": errors, "timing": timing, "report": report,
             "results": results, "passed": all(o.ok for o in outcomes) and not errors}
 
 
-def write_report(out_dir: Path, quick, studies, outcomes, timing, errors, figures, results) -> Path:
+def write_report(out_dir: Path, quick, studies, outcomes, timing, errors, figures, results,
+                 selected: bool = False) -> Path:
     from hybrid.report import fmt
 
     n_ok = sum(o.ok for o in outcomes)
-    lines = [f"# hybrid {hybrid.__version__}: validation report ({'quick' if quick else 'full'} set)", "",
+    which = ("studies " + ", ".join(s.name for s in studies)) if selected else \
+        f"{'quick' if quick else 'full'} set"
+    lines = [f"# hybrid {hybrid.__version__}: validation report ({which})", "",
              f"{n_ok} of {len(outcomes)} checks pass"
              + (f"; {len(errors)} studies failed: {', '.join(errors)}" if errors else "") + ".", "",
              "Sources: *target* = the figure the project set itself; *published* = a figure from "

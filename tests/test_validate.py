@@ -2,6 +2,7 @@
 writes its report and the command's exit code says whether every threshold was met."""
 import pytest
 
+import hybrid
 from hybrid import validate as V
 from hybrid.cli import main
 
@@ -45,6 +46,7 @@ def test_a_run_writes_its_report_and_exit_codes(tmp_path, capsys, monkeypatch):
         ln.startswith("PASS") for ln in lines)
     report = (tmp_path / "ok" / "report.md").read_text()
     assert "Kamm & Timmes" in report and "| exact_sedov |" in report
+    assert report.startswith(f"# hybrid {hybrid.__version__}: validation report (studies exact_sedov)")
     # a missed threshold makes the command exit 1 and says FAIL
     bad = V.Check(V.SECTIONS[0], "impossible", "exact_sedov", "alpha_3d", "<", 0.0, "exact: never")
     monkeypatch.setattr(V, "CHECKS", (*V.CHECKS, bad))
