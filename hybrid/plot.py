@@ -55,7 +55,7 @@ CMAP = "viridis"
 UNITS = {"density": "rho", "velocity": "v", "pressure": "p", "internal_energy": "e",
          "radial_velocity": "u_r"}
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "h", "<", ">")
-LINE_STYLES = ("-", "--", "-.", ":")
+LINE_STYLES = ("-", "--", "-.", (0, (4, 1, 1, 1, 1, 1)))  # not ":", the interface's
 RUN_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown",
                "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
