@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from hybrid.io.case import load_case
 from hybrid.exact import RiemannProblem
 from hybrid.studies import fv as S
 
@@ -119,12 +120,14 @@ def test_default_scheme_sod_l1_below_the_fortran_peer():
 @pytest.mark.parametrize("case", ["lax_fv", "toro123_fv"])
 def test_adaptive_flux_not_worse_than_hllc_on_lax_and_toro123(case):
     """Lax and Toro's 123 with the shipped (adaptive-flux) cases: every L1 at most the HLLC
-    run's, and density and pressure stay positive (the 123 near-vacuum runs through)."""
+    run's, and both runs reach t_end (the 123 near-vacuum runs through: the guard would stop
+    a run whose density or pressure left (0, inf), so reaching t_end is the positivity check)."""
     a = S.sod_1d(400, case=case)
     h = S.sod_1d(400, case=case, **{"scheme.flux": "hllc"})
     for f in ("density", "velocity", "pressure"):
         assert a[f] <= h[f], (f, a, h)
-    assert a["min_density"] > 0.0 and a["min_pressure"] > 0.0
+    t_end = load_case(S.case_file(case))["time"]["t_end"]
+    assert a["time"] == pytest.approx(t_end, rel=1e-12) and h["time"] == pytest.approx(t_end, rel=1e-12)
 
 
 def test_characteristic_limiting_runs_the_riemann_problems():
@@ -135,7 +138,8 @@ def test_characteristic_limiting_runs_the_riemann_problems():
     assert S.sod_1d(400, **c)["density"] <= 1.02 * S.sod_1d(400, **p)["density"]
     assert S.sod_1d(400, case="lax_fv", **c)["density"] < S.sod_1d(400, case="lax_fv", **p)["density"]
     t = S.sod_1d(400, case="toro123_fv", **c)
-    assert t["min_density"] > 0.0 and t["min_pressure"] > 0.0
+    # (positive density and pressure: the guard stops a run otherwise, so t_end is reached)
+    assert t["time"] == pytest.approx(load_case(S.case_file("toro123_fv"))["time"]["t_end"], rel=1e-12)
 
 
 # --------------------------------------------------------------------------- planar tubes

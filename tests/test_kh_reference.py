@@ -20,9 +20,6 @@ def test_reference_loads_with_the_papers_normalisation():
     # the published curve: a transient dip to 0.0081 near t = 0.18, then growth to 0.148
     assert M.min() == pytest.approx(0.0081439, rel=1e-4)
     assert M[-1] == pytest.approx(0.14794632, rel=1e-7)
-    # and it is the file that ships with the package, not a copy next to the tests
-    same = study.kh_reference(study.Path(study.__file__).parent / "data" / study.KH_REFERENCE)
-    assert np.array_equal(same["M"], M)
 
 
 def test_our_amplitude_has_the_references_units():

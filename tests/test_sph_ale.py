@@ -343,7 +343,7 @@ def _sod_sharpest_lagrangian():
 
 
 def test_sod_lagrangian_within_1_2_of_fv_on_one_measure():
-    """The issue's FV comparison at N = 400, each method scored on the same measure
+    """The FV comparison at N = 400, each method scored on the same measure
     (``studies.sph_ale.fv_comparison``): against exact cell averages (FV's measure of
     docs/errors.md; particle cells bounded by the pair midpoints, the SPH-ALE faces) and
     against exact point values (the particles' measure; FV at its centroids)."""
@@ -385,14 +385,14 @@ def test_cell_average_measure_of_a_step():
 
 
 def test_sod_lagrangian_against_fv():
-    """Lagrangian transport (the issue's Sod figure), N = 400, with the FV limiter
+    """Lagrangian transport (the README's Sod figure), N = 400, with the FV limiter
     (Barth-Jespersen), the free-stream closure and volumes from dw/dt = sum_j A_ij . v0_ij:
     1.41e-3 at the points (1.30e-3 on cell averages; FV: 1.28e-3 / 1.137e-3), as an ALE
     finite-volume scheme with the same faces, limiter and centroid reconstruction (1.40e-3).
     What remains is the rarefaction: the particles thin out 2.35x there, 61 of them instead
     of FV's 89 cells."""
     r = _sod_sharpest_lagrangian()
-    assert r.errors["density"] <= 2.0e-3  # the issue's Lagrangian Sod target
+    assert r.errors["density"] <= 2.0e-3  # the recorded Lagrangian Sod target
     assert np.all(r.drift < 1e-12)
     default = run_case(CASES / "sod_sph_ale.toml", write=False).errors["density"]
     particle = run_case(CASES / "sod_sph_ale.toml", write=False,
@@ -423,7 +423,7 @@ def test_hancock_second_order_and_conservative(transport):
     assert order >= 1.9, errs
     r = run_case(CASES / "sod_sph_ale.toml", write=False,
                  overrides={"time.integrator": "hancock", "scheme.transport": transport})
-    target = {"lagrangian": 2.0e-3, "eulerian": 3.0e-3}[transport]  # the issue's RK targets
+    target = {"lagrangian": 2.0e-3, "eulerian": 3.0e-3}[transport]  # the recorded RK targets
     assert r.errors["density"] <= target and np.all(r.drift < 1e-12)
 
 

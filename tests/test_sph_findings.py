@@ -2,7 +2,7 @@
 
 Part 1 checks the numba pair kernels against plain numpy over all pairs (and the weak form
 against the particle operator D*). Part 2 reproduces the paper's findings with
-``hybrid.studies.sph``; the thresholds are the issue's targets, the margins quoted in each
+``hybrid.studies.sph``; the thresholds are the recorded targets (README's validation tables), the margins quoted in each
 test are what was measured (python -m hybrid.studies.sph prints them all).
 """
 import numpy as np

@@ -1,1 +1,1 @@
-"""Validation studies: functions that compute the figures of the issues and return numbers."""
+"""Validation studies: functions that compute the validation figures (README, docs/validation.md) and return numbers."""

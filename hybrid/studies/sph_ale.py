@@ -174,7 +174,7 @@ def fv_comparison(N=400, runs=None):
     """Sod at N cells / N particles: FV (cases/sod_fv.toml at N cells, with the HLLC flux of
     the SPH-ALE pairs, so that the two discretisations are compared at one flux) and the SPH-ALE
     set-ups of ``FV_COMPARISON``, each on both measures, with the ratios to FV on the same
-    measure (the issue's 1.2x) and on the mixed measure of §8 (particles at points, FV on
+    measure (the target 1.2x) and on the mixed measure of §8 (particles at points, FV on
     cell averages)."""
     runs = fv_comparison_runs(N) if runs is None else runs
     fv = both_measures(runs["fv"])
@@ -220,7 +220,8 @@ def plot_fv_comparison(runs, path):
         axes[1].semilogy(x, np.abs(rho - exact(x[:, None], r.time)[:, 0]) + 1e-12, marker, ms=2,
                          mfc="none")
     axes[0].set_ylabel("density")
-    axes[0].set_title(f"Sod, t = {fv.time:g}, N = {len(runs['fv'].fields['density'])}")
+    axes[0].set_title(f"Sod, t = {fv.time:g}, N = {len(runs['fv'].fields['density'])}: FV and "
+                      f"SPH-ALE (HLLC), hybrid {hybrid.__version__}", fontsize=9)
     axes[0].legend(fontsize=7, loc="lower left")
     axes[1].set_ylabel("|rho - rho_exact(x)|")
     axes[1].set_ylim(1e-6, 1.0)
