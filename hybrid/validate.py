@@ -531,8 +531,6 @@ CHECKS: tuple[Check, ...] = (
           T + ">= 0.75 (the shock-tube order target)"),
     *(Check(FV, f"Toro 123 N=400: L1({f})", "fv_riemann", f"toro123_{f}", "~", (v, 0.01), R)
       for f, v in (("density", 1.684e-3), ("velocity", 5.040e-3), ("pressure", 6.552e-4))),
-    Check(FV, "Toro 123: min density at N = 200-800 (the runs complete)", "fv_riemann",
-          "toro123_min_density_positive", ">", 0.0, T + "positive"),
     *(Check(FV, f"Toro 123: L1({f}) decreases at every doubling of N", "fv_riemann",
             f"toro123_{f}_decreases", ">=", 1.0, E + "convergence to the exact solution")
       for f in ("density", "pressure")),
@@ -664,14 +662,14 @@ CHECKS: tuple[Check, ...] = (
 
 
 def _case_checks(study: str, keys) -> list[Check]:
+    """The drift of every shipped case run (its L1 errors are reported, not checked: they
+    have no recorded target, and a check L1 >= 0 could not fail; a run stopped by the guard
+    fails its study)."""
     out = []
     for k in keys:
         if k.endswith("_drift"):
             out.append(Check(CS, f"{k[:-6]}: max drift", study, k, "<=", 1e-12,
                              E + "conservation to round-off (conservative schemes)"))
-        elif k.endswith("_l1"):
-            out.append(Check(CS, f"{k[:-3]}: L1(rho) against the exact solution", study, k, ">=", 0.0,
-                             E + "measured and finite (reported)"))
     return out
 
 
