@@ -24,6 +24,7 @@ from hybrid.io.case import NUMBER, Param, case_path, nonnegative, one_of
 from hybrid.fluxes.registry import flux_name
 from hybrid.pairs import PairSet, accumulate_pair_fluxes
 from hybrid.pairs.accumulate import chunk_bounds, chunk_count, gather_pair_fluxes
+from hybrid.pairs.flux import unit_normal
 from hybrid.parallel import threaded
 from hybrid.schemes import fv_fused, fv_line
 from hybrid.physics.euler import (cons_to_prim_row, extensive_to_primitive, max_signal_speed_array,
@@ -64,22 +65,14 @@ def fv_time_step_blocks(W, volumes, perimeter, params, cfl, bounds):
 def cell_perimeters(i, j, A, bcell, bA, n_cells):
     """sum over the faces of each cell of |A_f|."""
     out = np.zeros(n_cells)
+    n = np.empty(A.shape[1])  # (unit_normal's normal, unused here)
     for k in range(i.shape[0]):
-        a = _norm(A, k)
+        a = unit_normal(A, k, n)
         out[i[k]] += a
         out[j[k]] += a
     for k in range(bcell.shape[0]):
-        out[bcell[k]] += _norm(bA, k)
+        out[bcell[k]] += unit_normal(bA, k, n)
     return out
-
-
-@njit(cache=True, inline="always")
-def _norm(A, k):
-    """|A[k]| (a scalar loop: array arithmetic costs seconds of first compile)."""
-    s = 0.0
-    for d in range(A.shape[1]):
-        s += A[k, d] * A[k, d]
-    return np.sqrt(s)
 
 
 @njit(cache=True)
