@@ -53,12 +53,12 @@ def test_periodic_hybrid_conserves_to_round_off(dim):
     assert r["max_drift"] <= 1e-12, r
 
 
-@pytest.mark.parametrize("dim, perturbation, steps", [(1, 0.0, 1000), (2, 0.0, 1000), (2, 0.2, 200)])
+@pytest.mark.parametrize("dim, perturbation, steps", [(1, 0.0, 1000), (2, 0.0, 1000), (2, 0.2, 1000)])
 def test_free_stream_stays_uniform_across_the_interface(dim, perturbation, steps):
     """A uniform flow through the interfaces stays uniform: deviation <= 1e-10 after 1000
-    steps (1D; 2D triangles and a particle lattice) and after 200 steps with a 20% perturbed
-    particle cloud. (Beyond that the cloud's round-off grows: 3.7e-10 after 1000 steps with
-    Barth-Jespersen, 1.4e-5 after 800 with MC; pure SPH-ALE stays at 2e-13.)"""
+    steps (1D; 2D triangles and a particle lattice; 2D with a 20% perturbed particle cloud,
+    Barth-Jespersen limiter). With MC on the perturbed cloud it grows from round-off (6.9e-6
+    after 1000 steps): not covered."""
     r = H.free_stream(dim, perturbation, steps=steps,
                       limiter="barth_jespersen" if perturbation else None)
     assert r["steps"] == steps

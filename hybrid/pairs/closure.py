@@ -92,7 +92,7 @@ def _closure_cg(pi, pj, phi, b, fixed, inv, tol, maxiter, mu):
     return itmax
 
 
-def close_pair_vectors(pi, pj, A, r, fixed, mu0=None, rtol=1e-13, maxiter=5000):
+def close_pair_vectors(pi, pj, A, r, fixed, mu0=None, rtol=1e-15, maxiter=5000):
     """Free-stream correction of the pair vectors (in place): A_ij <- A_ij + |A_ij| (mu_i - mu_j).
 
     The vectors mu (N, dim) solve L mu = -r, (L mu)_i = sum_j |A_ij| (mu_i - mu_j), with
