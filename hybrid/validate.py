@@ -169,6 +169,27 @@ def _fv_planar_3d(ctx):
             d["mean_v_perp"] / d["velocity_axial"], "drift": max(d["drift"])}
 
 
+def _fv_hllc(ctx):
+    """The README's figures for the HLLC flux alone (the shipped FV cases use the adaptive
+    flux, except the tetrahedra, which keep HLLC; those with the adaptive flux): 1D Sod, Lax
+    and Toro 123 at N = 400, Sod at N = 1600, and the planar tubes against 1D."""
+    from hybrid.studies import fv
+
+    H = {"scheme.flux": "hllc"}
+    out = {"sod_minmod_density": fv.sod_1d(400, limiter="minmod", **H)["density"]}
+    for name, case in (("sod", "sod_fv"), ("lax", "lax_fv"), ("toro123", "toro123_fv")):
+        r = fv.sod_1d(400, case=case, **H)
+        for f in ("density", "velocity", "pressure"):
+            out[f"{name}_{f}"] = r[f]
+    out["sod_1600_density"] = fv.sod_1d(1600, **H)["density"]
+    for dim, flux in ((2, "hllc"), (3, "adaptive")):
+        d = fv.planar_sod(dim, compare_edges=False, overrides={"scheme.flux": flux})
+        out[f"planar_{dim}d_{flux}_density"] = d["density"]
+        out[f"planar_{dim}d_{flux}_density_1d"] = d["density_1d"]
+        out[f"planar_{dim}d_{flux}_ratio"] = d["ratio"]
+    return out
+
+
 def _fv_vortex_short(ctx):
     from hybrid.studies import fv
 
@@ -252,10 +273,12 @@ def _sph_sod_table(ctx):
 def _sph_neighbours(ctx):
     from hybrid.studies import sph
 
-    std, ren = sph.neighbours_2d()
+    iso_cfg = {**sph.RENORMALIZED_2D, "scheme.kernel_shape": "isotropic"}
+    std, ren, iso = sph.neighbours_2d((sph.STANDARD_2D, sph.RENORMALIZED_2D, iso_cfg))
     return {"ratio": ren["density"] / std["density"], "ren_neighbours": ren["neighbours_initial"],
             "std_neighbours": std["neighbours_initial"], "transverse": ren["transverse"],
-            "ren_density": ren["density"], "std_density": std["density"]}
+            "ren_density": ren["density"], "std_density": std["density"],
+            "iso_density": iso["density"], "iso_over_std": iso["density"] / std["density"]}
 
 
 def _sph_stability(ctx):
@@ -408,8 +431,7 @@ def _hybrid(ctx):
     for dim in (1, 2):
         out[f"conservation_{dim}d"] = H.conservation(dim)["max_drift"]
         out[f"free_stream_{dim}d"] = H.free_stream(dim)["max_deviation"]
-    # 200 steps: beyond them the perturbed cloud's round-off grows (3.7e-10 after 1000)
-    out["free_stream_2d_perturbed"] = H.free_stream(2, 0.2, steps=200,
+    out["free_stream_2d_perturbed"] = H.free_stream(2, 0.2, steps=1000,
                                                     limiter="barth_jespersen")["max_deviation"]
     fv_raw, sph_raw = H.pure_cases(H._raw("sod_hybrid"))
     runs = [run_case(H._raw("sod_hybrid"), write=False), run_case(fv_raw, write=False),
@@ -471,12 +493,14 @@ STUDIES = {s.name: s for s in (
     Study("fv_riemann", _fv_riemann, True, "FV Lax and Toro 123, N = 200/400/800"),
     Study("fv_planar_2d", _fv_planar_2d, True, "FV planar Sod on 9372 triangles vs 1D"),
     Study("fv_planar_3d", _fv_planar_3d, True, "FV planar Sod on 47962 tetrahedra vs 1D"),
+    Study("fv_hllc", _fv_hllc, True, "FV with the HLLC flux alone: Sod, Lax, Toro 123, planar tubes"),
     Study("fv_vortex_short", _fv_vortex_short, True, "FV isentropic vortex, levels 0-2, t = 2"),
     Study("fv_vortex_period", _fv_vortex_period, False, "FV isentropic vortex, levels 1-3, t = 10"),
     Study("fv_drift", _fv_drift, True, "FV periodic unstructured, 1000 steps"),
     Study("sph_findings", _sph_findings, True, "SPH: variable h, conservation, Fig. 3"),
     Study("sph_sod_table", _sph_sod_table, True, "SPH Sod table, 5 schemes"),
-    Study("sph_neighbours", _sph_neighbours, True, "SPH 2D planar Sod, 8 vs 25 neighbours"),
+    Study("sph_neighbours", _sph_neighbours, True, "SPH 2D planar Sod, 8 (flow-carried and isotropic "
+          "kernels) vs 24 neighbours"),
     Study("sph_stability", _sph_stability, True, "SPH linear stability of deformed lattices"),
     Study("ale_sod", _ale_sod, True, "SPH-ALE Sod, order, FV comparison at 200/400/800"),
     Study("ale_waves", _ale_waves, True, "SPH-ALE acoustic waves, 1D 64-256, 2D 32-128"),
@@ -548,6 +572,27 @@ CHECKS: tuple[Check, ...] = (
           "<", 1.0, E + "the exact flow has no v_perp: below the scheme's own axial error"),
     Check(FV, "Planar Sod, tetrahedra: max drift", "fv_planar_3d", "drift", "<=", 1e-12,
           E + "conservation to round-off"),
+    *(Check(FV, f"{name} N={N}, HLLC flux: L1({f})", "fv_hllc", key, "~", (v, 0.01), R)
+      for name, N, f, key, v in (
+          ("Sod, minmod,", 400, "rho", "sod_minmod_density", 1.81e-3),
+          ("Sod, Barth-Jespersen,", 400, "rho", "sod_density", 1.14e-3),
+          ("Sod, Barth-Jespersen,", 400, "u", "sod_velocity", 1.71e-3),
+          ("Sod, Barth-Jespersen,", 400, "p", "sod_pressure", 7.43e-4),
+          ("Sod, Barth-Jespersen,", 1600, "rho", "sod_1600_density", 3.33e-4),
+          ("Lax", 400, "rho", "lax_density", 3.52e-3), ("Lax", 400, "u", "lax_velocity", 2.52e-3),
+          ("Lax", 400, "p", "lax_pressure", 2.62e-3),
+          ("Toro 123", 400, "rho", "toro123_density", 1.89e-3),
+          ("Toro 123", 400, "u", "toro123_velocity", 1.50e-2),
+          ("Toro 123", 400, "p", "toro123_pressure", 8.04e-4))),
+    *(Check(FV, what, "fv_hllc", key, "~", (v, 0.01), R)
+      for what, key, v in (
+          ("Planar Sod, 9372 triangles, HLLC on both: L1(rho)", "planar_2d_hllc_density", 1.51e-3),
+          ("Planar Sod, HLLC on both: 1D L1(rho) at the same N", "planar_2d_hllc_density_1d", 1.42e-3),
+          ("Planar Sod, 47962 tetrahedra, adaptive flux on both: L1(rho)", "planar_3d_adaptive_density",
+           2.97e-3),
+          ("Planar Sod, adaptive flux on both: 1D L1(rho) at the same N", "planar_3d_adaptive_density_1d",
+           1.71e-3),
+          ("Planar Sod, tetrahedra, adaptive flux on both: ratio to 1D", "planar_3d_adaptive_ratio", 1.73))),
     Check(FV, "Isentropic vortex L0-L2, t=2: L1(rho) order", "fv_vortex_short", "order", ">=", 1.8, T + ">= 1.8"),
     *(Check(FV, f"Isentropic vortex one period, L1-L3, SSP-RK3: L1({f}) order", "fv_vortex_period",
             f"order_{f}", ">=", 1.8, T + ">= 1.8") for f in ("density", "velocity", "pressure")),
@@ -569,13 +614,17 @@ CHECKS: tuple[Check, ...] = (
           P + "paper §3.3: right near dx/h = 0.5"),
     Check(SPH, "Fig. 3: standard plateau error at dx/h = 1.666", "sph_findings", "fig3_standard_1.666", ">",
           0.05, P + "paper Fig. 3: wrong levels at 1.666"),
-    Check(SPH, "2D planar Sod: renormalized (8 neighbours) / standard (25) L1(rho)", "sph_neighbours",
+    Check(SPH, "2D planar Sod: renormalized (8 neighbours) / standard (24) L1(rho)", "sph_neighbours",
           "ratio", "<=", 1.2, T + "<= 1.2 (paper §3.3: 8 neighbours suffice)"),
     Check(SPH, "2D planar Sod: renormalized neighbours", "sph_neighbours", "ren_neighbours", "<=", 10.0,
           P + "paper §3.3: about 8"),
     *(Check(SPH, f"2D planar Sod: {name} L1(rho)", "sph_neighbours", key, "~", (v, 0.01), R)
       for name, key, v in (("renormalized, 8 neighbours,", "ren_density", 3.55e-3),
                            ("sph-weak, 24 neighbours,", "std_density", 4.03e-3))),
+    Check(SPH, "2D planar Sod: renormalized, 8 neighbours, isotropic kernels: L1(rho)", "sph_neighbours",
+          "iso_density", "~", (8.1e-3, 0.01), R),
+    Check(SPH, "2D planar Sod: isotropic 8-neighbour / sph-weak (24) L1(rho)", "sph_neighbours",
+          "iso_over_std", "~", (2.0, 0.01), R + " (the flow-carried ellipses: 0.88)"),
     Check(SPH, "2D planar Sod: sph-weak neighbours", "sph_neighbours", "std_neighbours", "~", (24.0, 0.01), R),
     Check(SPH, "2D planar Sod: renormalized max |v_y|", "sph_neighbours", "transverse", "<=", 1e-3,
           E + "planar flow (exact v_y = 0)"),
@@ -651,7 +700,7 @@ CHECKS: tuple[Check, ...] = (
             f"conservation_{d}d", "<=", 1e-12, E + "conservation to round-off") for d in (1, 2)),
     *(Check(HYB, f"Free stream {d}D, 1000 steps across the interfaces: max deviation", "hybrid",
             f"free_stream_{d}d", "<=", 1e-10, E + "a uniform flow stays uniform") for d in (1, 2)),
-    Check(HYB, "Free stream 2D, particles perturbed by 0.2 spacings, Barth-Jespersen, 200 steps: max deviation", "hybrid",
+    Check(HYB, "Free stream 2D, particles perturbed by 0.2 spacings, Barth-Jespersen, 1000 steps: max deviation", "hybrid",
           "free_stream_2d_perturbed", "<=", 1e-10, E + "a uniform flow stays uniform"),
     Check(HYB, "Sedov from a particle core into triangles (sedov_hybrid_2d), t = 1: abs(front radius / Sedov-Taylor - 1)",
           "hybrid_sedov", "front_error_abs", "<=", 0.02, T + "within 2% (Kamm & Timmes's alpha)"),
@@ -682,26 +731,32 @@ class Outcome:
     ok: bool
 
 
-def selection(quick: bool, only=None) -> list[Study]:
-    """The studies of the quick or the full set (``only``: these names)."""
-    if only:
-        unknown = [n for n in only if n not in STUDIES]
-        if unknown:
-            from hybrid.errors import CaseError
+def _known(names) -> list[Study]:
+    unknown = [n for n in names if n not in STUDIES]
+    if unknown:
+        from hybrid.errors import CaseError
 
-            raise CaseError(f"validate: unknown study '{unknown[0]}'; choose from: {', '.join(STUDIES)}")
-        return [STUDIES[n] for n in only]
+        raise CaseError(f"validate: unknown study '{unknown[0]}'; choose from: {', '.join(STUDIES)}")
+    return [STUDIES[n] for n in names]
+
+
+def selection(quick: bool, only=None, also=None) -> list[Study]:
+    """The studies of the quick or the full set (``only``: these names; ``also``: these
+    added to the set, in the table's order)."""
+    if only:
+        return _known(only)
+    extra = {s.name for s in _known(also or ())}
     if quick:
-        return [s for s in STUDIES.values() if s.quick]
+        return [s for s in STUDIES.values() if s.quick or s.name in extra]
     # the full set: every study, a _full variant replacing its quick twin
     return [s for s in STUDIES.values() if f"{s.name}_full" not in STUDIES]
 
 
-def run_validation(quick=False, out_dir="runs/validate", only=None, log=print) -> dict:
+def run_validation(quick=False, out_dir="runs/validate", only=None, log=print, also=None) -> dict:
     """Run the selected studies, evaluate every check they answer, write report.md."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    studies = selection(quick, only)
+    studies = selection(quick, only, also)
     ctx = Context(out_dir)
     results, timing, errors = {}, {}, {}
     for s in studies:
@@ -728,18 +783,18 @@ def run_validation(quick=False, out_dir="runs/validate", only=None, log=print) -
         elif c.study in errors or f"{c.study}_full" in errors or (c.study in results):
             outcomes.append(Outcome(c, None, False))  # failed, or the key is missing
     report = write_report(out_dir, quick, studies, outcomes, timing, errors, ctx.figures, results,
-                          selected=bool(only))
+                          selected=bool(only), also=() if only else tuple(also or ()))
     return {"outcomes": outcomes, "errors": errors, "timing": timing, "report": report,
             "results": results, "passed": all(o.ok for o in outcomes) and not errors}
 
 
 def write_report(out_dir: Path, quick, studies, outcomes, timing, errors, figures, results,
-                 selected: bool = False) -> Path:
+                 selected: bool = False, also=()) -> Path:
     from hybrid.report import fmt
 
     n_ok = sum(o.ok for o in outcomes)
     which = ("studies " + ", ".join(s.name for s in studies)) if selected else \
-        f"{'quick' if quick else 'full'} set"
+        f"{'quick' if quick else 'full'} set" + (f" + {', '.join(also)}" if also and quick else "")
     lines = [f"# hybrid {hybrid.__version__}: validation report ({which})", "",
              f"{n_ok} of {len(outcomes)} checks pass"
              + (f"; {len(errors)} studies failed: {', '.join(errors)}" if errors else "") + ".", "",

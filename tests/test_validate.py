@@ -1,5 +1,7 @@
 """hybrid validate: the threshold table is well formed, checks compare as they say, a run
 writes its report and the command's exit code says whether every threshold was met."""
+from pathlib import Path
+
 import pytest
 
 import hybrid
@@ -26,6 +28,39 @@ def test_the_quick_set_and_the_full_set():
     assert "fv_vortex_period" in full and "fv_vortex_period" not in quick
     for name in quick:  # the full set runs every quick study or its full twin
         assert name in full or f"{name}_full" in full
+
+
+def test_also_adds_studies_to_the_quick_set_in_the_table_order():
+    names = [s.name for s in V.selection(True, also=["ale_sedov", "fv_vortex_period"])]
+    assert names == [n for n in V.STUDIES if V.STUDIES[n].quick or n in ("ale_sedov", "fv_vortex_period")]
+    with pytest.raises(Exception, match="unknown study 'nope'"):
+        V.selection(True, also=["nope"])
+
+
+#: studies of the full set that .ci/run leaves out, and why (none is behind a README figure
+#: that nothing in .ci/run checks)
+NOT_IN_CI = {
+    "ale_kh_full": "its 128^2 ratios: notebooks/kelvin_helmholtz.ipynb asserts them (run by .ci/run)",
+    "ale_planar": "not a README figure (the shipped 2D/3D SPH-ALE tubes' ratio)",
+    "ale_gresho": "not a README figure",
+    "cases_full": "not a README figure (every shipped case run to its end; the default suite runs each a few steps)",
+}
+
+
+def test_ci_runs_every_study_behind_a_readme_figure():
+    import re
+    import shlex
+
+    root = Path(__file__).resolve().parents[1]
+    line = next(ln for ln in (root / ".ci" / "run").read_text().splitlines()
+                if ln.startswith("hybrid validate"))
+    args = shlex.split(re.search(r"\$\{HYBRID_VALIDATE:-(.*?)\}", line).group(1))
+    assert args[0] == "--quick" and args[1] == "--also"
+    ci = {s.name for s in V.selection(True, also=args[2:])}
+    full = {s.name for s in V.selection(False)}
+    assert full - ci == set(NOT_IN_CI)
+    nb = (root / "notebooks" / "kelvin_helmholtz.ipynb").read_text()
+    assert "k.study == \\\"ale_kh_full\\\"" in nb and "assert not failed" in nb
 
 
 @pytest.mark.parametrize("op, limit, value, ok", [

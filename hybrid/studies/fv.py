@@ -331,7 +331,7 @@ def sod_1d_reference(N, spread=0.2, count=11, **overrides) -> dict:
             "scatter": float(np.max(np.abs(np.asarray(e) / fit - 1.0)))}
 
 
-def planar_sod(dim=2, compare_edges=True) -> dict:
+def planar_sod(dim=2, compare_edges=True, overrides=None) -> dict:
     """Sod along x on the shipped 2D triangle / 3D tetrahedron tube (cases/sod_fv_{2d,3d}):
     L1 over all cells (volume weighted) against exact simplex averages and against the
     exact solution at centroids, the 1D L1 (exact cell averages) at the comparable N
@@ -339,10 +339,11 @@ def planar_sod(dim=2, compare_edges=True) -> dict:
     (the 1D run at the nearest even N alone: ``density_1d_single``), and the transverse
     velocity (max and mean |v_perp|, to compare with the axial velocity error
     ``velocity_axial``, the L1 of the x component alone). The 1D runs use the tube's flux
-    (the same scheme on both sides of the ratio)."""
+    (the same scheme on both sides of the ratio). ``overrides``: case keys of the tube
+    (e.g. ``{"scheme.flux": "hllc"}``; the 1D runs follow its flux)."""
     from hybrid.run import run_case
 
-    r = run_case(case_file(f"sod_fv_{dim}d"), write=False)
+    r = run_case(case_file(f"sod_fv_{dim}d"), overrides=dict(overrides or {}), write=False)
     same = {"scheme.flux": r.case["scheme"]["flux"]}
     m = r.scheme.mesh
     cfg = r.case["initial"]
