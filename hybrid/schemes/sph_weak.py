@@ -79,7 +79,7 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.io.params import NUMBER, Param, one_of
 from hybrid.parallel import threaded
-from hybrid.particles.kernels import (_fboth, _fvalue, _profile, norm, support_factor, theta,
+from hybrid.particles.kernels import (_fboth, _profile, norm, support_factor, theta,
                                      w as kernel_w)
 from hybrid.particles.neighbours import Neighbours, pair_offset
 from hybrid.particles.operators import _Ba, _gfac, _invert
@@ -222,6 +222,25 @@ def _S_shaped(r, h, dim, kid, support, C):
     return s, ds
 
 
+@njit(cache=True, inline="always")
+def _S_rho_shaped(r, jj, m, i, h, dim, kid, support, C):
+    """``_S_shaped`` and, in the same pass, t = m_i theta(0) + sum_m m_j theta(r_m / h), the
+    mass-weighted sum of the summation density h^dim rho_i (one profile evaluation per
+    term)."""
+    f0 = C * _profile(0.0, dim, kid)[0]
+    s = f0
+    t = m[i] * f0
+    ds = 0.0
+    for e in range(r.shape[0]):
+        q = r[e] / h
+        if q < support:
+            f, df = _fboth(q, dim, kid)
+            s += C * f
+            t += m[jj[e]] * C * f
+            ds -= C * df * q / h
+    return s, ds, t
+
+
 @threaded(cache=True)
 def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol, max_iter,
                     m, want_rho, h, w, rho, flagged, near, ncnt):
@@ -258,12 +277,15 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
                 nc += 1
         ncnt[i] = nc
         r = r[:c]
+        jj = jj[:c]
         lo = 0.0
         hi = hmax[i]
         checked = False
         flagged[i] = False
         hc = min(max(hg[i], 1e-3 * hi), hi)
-        s, ds = _S_shaped(r, hc, dim, kid, support, C)
+        # t: the mass-weighted sum at hc, evaluated in the same pass as S (most particles
+        # keep their h: the first evaluation is then the last)
+        s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
         for _ in range(max_iter):
             g = s - target
             if abs(g) <= tol * target:
@@ -275,7 +297,7 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
                     if _S_shaped(r, hmax[i], dim, kid, support, C)[0] < target:
                         flagged[i] = True
                         hc = hmax[i]
-                        s = _S_shaped(r, hc, dim, kid, support, C)[0]
+                        s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
                         break
             else:
                 hi = hc
@@ -284,19 +306,13 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
                 hn = 0.5 * (lo + hi)
             done = abs(hn - hc) <= tol * hc
             hc = hn
-            s, ds = _S_shaped(r, hc, dim, kid, support, C)
+            s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
             if done:
                 break
         h[i] = hc
         w[i] = hc ** dim / s
         if want_rho:
-            hd = hc ** dim
-            t = m[i] * C * _profile(0.0, dim, kid)[0]
-            for e in range(c):
-                q = r[e] / hc
-                if q < support:
-                    t += m[jj[e]] * C * _fvalue(q, dim, kid)
-            rho[i] = t / hd
+            rho[i] = t / hc ** dim
 
 
 @threaded(cache=True)
