@@ -13,7 +13,8 @@
 Exit codes: 0 done; 2 bad input (one line ``hybrid: error: ...``: case, override, path,
 checkpoint); 3 the run cannot go on (the guard: an unphysical state or a collapsed time
 step); 4 stopped before t_end (SIGINT/SIGTERM, time.max_steps, time.max_wall_time: a
-checkpoint to continue from is written); 130 interrupted at once (a second Ctrl-C); 1 an
+checkpoint to continue from is written); 130 interrupted at once (a second Ctrl-C, or
+SIGINT/SIGTERM during ``hybrid validate``); 1 an
 internal error (one line; HYBRID_DEBUG=1 shows the traceback). Only this module prints and exits.
 """
 from __future__ import annotations
@@ -183,7 +184,7 @@ def main(argv=None) -> int:
     except UnicodeError as e:
         return report(f"hybrid: error: not text (UTF-8): {one_line(e)}", 2, e)
     except KeyboardInterrupt as e:
-        return report("hybrid: interrupted", 130, e)
+        return report(f"hybrid: interrupted ({e})" if str(e) else "hybrid: interrupted", 130, e)
     except Exception as e:  # a bug: still one line, the traceback on request
         if os.environ.get("HYBRID_DEBUG"):
             raise

@@ -185,7 +185,9 @@ def conservation_drift(totals0, totals, outflow, scale) -> np.ndarray:
 class StopSignals:
     """While active, SIGINT and SIGTERM only set ``reason`` (the loop stops after the step);
     a second SIGINT raises KeyboardInterrupt at once. Handlers are installed from the main
-    thread only (elsewhere the signals keep their handlers)."""
+    thread only (elsewhere the signals keep their handlers), and not over a handler marked
+    ``stops_at_once`` (``hybrid validate``'s: there a signal ends the whole command, not
+    one run of a study)."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -201,7 +203,8 @@ class StopSignals:
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:
-                self._old[s] = signal.signal(s, self._handle)
+                if not getattr(signal.getsignal(s), "stops_at_once", False):
+                    self._old[s] = signal.signal(s, self._handle)
         return self
 
     def __exit__(self, *exc):

@@ -23,8 +23,11 @@ Timings (benchmarks) are reported by ``hybrid bench``, never checked here.
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -752,8 +755,36 @@ def selection(quick: bool, only=None, also=None) -> list[Study]:
     return [s for s in STUDIES.values() if f"{s.name}_full" not in STUDIES]
 
 
+def _stop_at_once(signum, frame):
+    """SIGINT/SIGTERM during a validation: KeyboardInterrupt at once (a run inside a study
+    would otherwise stop early and hand the study a truncated result)."""
+    raise KeyboardInterrupt(f"{signal.Signals(signum).name} received")
+
+
+_stop_at_once.stops_at_once = True
+
+
+@contextmanager
+def _signals_stop_validation():
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, _stop_at_once)
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def run_validation(quick=False, out_dir="runs/validate", only=None, log=print, also=None) -> dict:
-    """Run the selected studies, evaluate every check they answer, write report.md."""
+    """Run the selected studies, evaluate every check they answer, write report.md. SIGINT
+    or SIGTERM ends it at once (KeyboardInterrupt; no report is written)."""
+    with _signals_stop_validation():
+        return _run_validation(quick, out_dir, only, log, also)
+
+
+def _run_validation(quick, out_dir, only, log, also) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     studies = selection(quick, only, also)

@@ -103,3 +103,24 @@ def test_unknown_study_is_a_one_line_error(tmp_path, capsys):
     assert main(["validate", "--only", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown study 'nope'" in err[0]
+
+
+def test_a_signal_ends_the_whole_validation(tmp_path):
+    """SIGTERM during a study's run ends `hybrid validate` at once (exit 130, one line, no
+    report), not only that run (which would hand the study a truncated result)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import sys; from hybrid.cli import main; "
+            f"sys.exit(main(['validate', '--only', 'fv_drift', '--out', {str(tmp_path)!r}]))")
+    p = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    line = p.stderr.readline()  # the study has started
+    assert line.startswith("validate: fv_drift"), line
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    err = p.stderr.read().strip().splitlines()
+    assert p.wait(timeout=60) == 130
+    assert err[-1] == "hybrid: interrupted (SIGTERM received)", err
+    assert not (tmp_path / "report.md").exists()
