@@ -8,6 +8,7 @@ a ``hybrid`` numba kernel (``kernel_timer``: every dispatcher, however it is rea
 """
 from __future__ import annotations
 
+import math
 import statistics
 import sys
 import time
@@ -132,6 +133,56 @@ def bench_fv1d_hancock(repeats=5, size="full"):
             "seconds_per_solve": wall, "cell_updates_per_second": cells * steps / wall,
             "cpu_seconds_per_cell_update": used / (cells * steps),
             "outside_numba_fraction": statistics.median(outside)}
+
+
+def _loop_cpu(case, repeats):
+    """(median process time of ``repeats`` run loops of ``case`` (1D FV), steps), after a
+    warm-up, on the threads ``run_case`` would use."""
+    from hybrid.run import RunLoop, kernel_threads
+
+    RunLoop(case, write=False, max_steps=2).run()
+    cpu = []
+    for _ in range(repeats):
+        loop = RunLoop(case, write=False)
+        with kernel_threads(loop.scheme.mesh.n_cells):  # run_case's rule: 1 below 20 000 cells
+            c0 = time.process_time()
+            while loop.t < loop.t_end * (1 - 1e-14):
+                loop.advance(loop.time_step())
+            cpu.append(time.process_time() - c0)
+    return statistics.median(cpu), loop.step
+
+
+#: the accuracy of ``bench_fv1d_accuracy``: Sod L1(rho) on exact cell averages
+FV1D_TARGET_L1 = 5e-4
+
+
+def bench_fv1d_accuracy(repeats=5, size="full"):
+    """CPU time to reach Sod L1(rho) = 5e-4 (cells/sod_fv.toml as shipped, one thread): the
+    run loop's process time (as ``fv1d_hancock``) and the L1 at even N = 600 ... 1000 (step
+    40; 'small': 200 ... 400); N* from the least-squares power law of L1 in N (N L1 swings
+    by +-10% from one N to the next with the waves' phase on the grid, so no single N
+    decides), the CPU time at N* from the power law of the times. The figure to compare
+    with another code's, fitted the same way."""
+    from hybrid.io.case import load_case
+    from hybrid.io.cases import find_case
+    from hybrid.run import run_case
+
+    Ns = np.arange(600, 1001, 40) if size == "full" else np.arange(200, 401, 40)
+    errors, times, steps = [], [], []
+    for n in Ns:
+        case = load_case(find_case("sod_fv"), {"mesh.cells": [int(n)]})
+        t, k = _loop_cpu(case, repeats)
+        times.append(t)
+        steps.append(k)
+        errors.append(run_case(case, write=False).errors["density"])
+    p = np.polyfit(np.log(Ns), np.log(errors), 1)
+    n_star = float(np.exp((math.log(FV1D_TARGET_L1) - p[1]) / p[0]))
+    q = np.polyfit(np.log(Ns), np.log(times), 1)
+    fit = np.exp(np.polyval(p, np.log(Ns)))
+    return {"benchmark": "fv1d_accuracy", "target_l1": FV1D_TARGET_L1, "order": float(-p[0]),
+            "l1_scatter": float(np.max(np.abs(np.asarray(errors) / fit - 1.0))),
+            "threads": 1, "cells_at_target": n_star, "cpu_seconds_at_target": float(np.exp(np.polyval(q, math.log(n_star)))),
+            "cpu_seconds_per_cell_update": float(times[-1] / (Ns[-1] * steps[-1]))}
 
 
 def fv2d_case(size="full", integrator="ssp_rk2"):
@@ -416,7 +467,8 @@ def bench_hybrid2d(repeats=5, size="full"):
             "coupling_share": statistics.median(shares)}
 
 
-BENCHMARKS = {"fv1d_hancock": bench_fv1d_hancock, "fv2d": bench_fv2d, "fv2d_hancock": bench_fv2d_hancock}
+BENCHMARKS = {"fv1d_hancock": bench_fv1d_hancock, "fv1d_accuracy": bench_fv1d_accuracy, "fv2d": bench_fv2d,
+              "fv2d_hancock": bench_fv2d_hancock}
 BENCHMARKS.update(sph2d=bench_sph2d, sph2d_neighbours=bench_sph2d_neighbours)
 BENCHMARKS.update(sph_ale2d=bench_sph_ale2d, hybrid2d=bench_hybrid2d)
 
@@ -433,7 +485,7 @@ def run_benchmarks(names=None, repeats=5, size="full"):
     results = []
     for n in names:
         r = BENCHMARKS[n](repeats=repeats, size=size)
-        r["threads"] = get_num_threads()
+        r.setdefault("threads", get_num_threads())
         r["repeats"] = repeats
         results.append(r)
         print("  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items()),

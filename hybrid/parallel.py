@@ -17,6 +17,19 @@ from types import FunctionType
 from numba import get_num_threads, njit
 
 
+def _thread_count_reader():
+    """A function returning ``numba.get_num_threads()``: after the threading layer is up, its
+    C getter alone (``get_num_threads`` takes two locks on every call, about a tenth of a 1D
+    step on 800 cells); ``get_num_threads`` itself where this numba has no such getter."""
+    get_num_threads()  # starts the threading layer (once)
+    from numba.np.ufunc import parallel as numba_parallel
+
+    fast = getattr(numba_parallel, "_get_num_threads", None)
+    if fast is None or fast() != get_num_threads():
+        return get_num_threads
+    return fast
+
+
 class Threaded:
     """The callable ``@threaded`` makes; ``parallel`` and ``serial`` are the dispatchers."""
 
@@ -28,8 +41,13 @@ class Threaded:
         self.serial = njit(error_model="numpy", **options)(twin)  # the parallel one's model
         functools.update_wrapper(self, f)
 
+    _threads = None  # the thread count's reader, set at the first call (_thread_count_reader)
+
     def __call__(self, *args):
-        return (self.serial if get_num_threads() == 1 else self.parallel)(*args)
+        threads = Threaded._threads
+        if threads is None:
+            threads = Threaded._threads = _thread_count_reader()
+        return (self.serial if threads() == 1 else self.parallel)(*args)
 
 
 def threaded(f=None, **options):

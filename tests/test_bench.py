@@ -153,3 +153,20 @@ def test_outside_fraction_agrees_with_a_sampling_profile():
     jit, samples, outside = got
     print(f"outside numba: timer {outside:.4f}, perf {1.0 - jit:.4f} ({samples})")
     assert abs(outside - (1.0 - jit)) <= 0.05, (outside, 1.0 - jit, samples)
+
+
+def test_fv1d_accuracy_fit_predicts_an_unseen_resolution():
+    """bench fv1d_accuracy's power law (fitted on N = 200-400, 'small') places L1 = 5e-4 at
+    N* ~ 720; a run at the even N nearest N* (outside the fit) has L1 within 20% of 5e-4: N L1
+    swings by +-10-12% from one even N to the next (the waves' phase on the grid,
+    ``hybrid.studies.fv.sod_1d_reference``), and the fit extrapolates by a factor 2."""
+    from hybrid.bench import FV1D_TARGET_L1, bench_fv1d_accuracy
+    from hybrid.io.cases import find_case
+    from hybrid.run import run_case
+
+    r = bench_fv1d_accuracy(repeats=1, size="small")
+    assert 0.7 <= r["order"] <= 1.1, r  # Sod: L1 order below 1 (the contact, Toro 2009 §14)
+    n = 2 * round(r["cells_at_target"] / 2)
+    e = run_case(find_case("sod_fv"), overrides={"mesh.cells": [n]}, write=False).errors["density"]
+    assert abs(e / FV1D_TARGET_L1 - 1.0) <= 0.2, (n, e, r)
+    assert r["cpu_seconds_at_target"] > 0.0

@@ -48,3 +48,13 @@ def test_case_runs_a_few_steps(path, tmp_path):
     n = len(r.fields["density"])
     assert rho.shape[0] == n
     assert math.isclose(float(np.sum(rho)), float(np.sum(r.fields["density"])), rel_tol=1e-12)
+
+
+@pytest.mark.parametrize("path", ALL_CASES, ids=lambda p: p.stem)
+def test_a_resolved_case_resolves_to_itself(path):
+    """load_case accepts the dict it returns (run_case(load_case(...)) works) and changes
+    nothing in it."""
+    from hybrid.io.case import load_case
+
+    case = load_case(path)
+    assert load_case(case) == case

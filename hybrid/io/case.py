@@ -198,11 +198,14 @@ def resolve_case(raw: dict) -> dict:
 
 
 def load_case(case, overrides=None) -> dict:
-    """Path or dict (+ overrides) -> resolved case dict."""
+    """Path or dict (+ overrides) -> resolved case dict. A dict may be a resolved case
+    already (its file's path under ``source``)."""
     if isinstance(case, (str, Path)):
         raw = read_case_file(case)
     elif isinstance(case, dict):
         raw = copy.deepcopy(case)
+        if "source" in raw and "_source" not in raw:
+            raw["_source"] = raw.pop("source")
     else:
         raise CaseError(f"case must be a path or a dict, got {type(case).__name__}")
     return resolve_case(apply_overrides(raw, overrides))
