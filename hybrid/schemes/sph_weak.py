@@ -208,28 +208,14 @@ def _metric_norm(M, i, d0, d1, d2, dim):
 
 
 @njit(cache=True, inline="always")
-def _S_shaped(r, h, dim, kid, support, C):
-    """(S(h), dS/dh) = theta(0) + sum_m theta(r_m/h), sum_m -theta'(q_m) q_m / h (one
-    profile evaluation per term; C = the normalisation of theta)."""
-    s = C * _profile(0.0, dim, kid)[0]
-    ds = 0.0
-    for m in range(r.shape[0]):
-        q = r[m] / h
-        if q < support:
-            f, df = _fboth(q, dim, kid)
-            s += C * f
-            ds -= C * df * q / h
-    return s, ds
-
-
-@njit(cache=True, inline="always")
 def _S_rho_shaped(r, jj, m, i, h, dim, kid, support, C):
-    """``_S_shaped`` and, in the same pass, t = m_i theta(0) + sum_m m_j theta(r_m / h), the
-    mass-weighted sum of the summation density h^dim rho_i (one profile evaluation per
-    term)."""
-    f0 = C * _profile(0.0, dim, kid)[0]
-    s = f0
-    t = m[i] * f0
+    """(S(h), dS/dh, t): S = theta(0) + sum_m theta(r_m/h), dS/dh = sum_m -theta'(q_m) q_m / h
+    and, in the same pass, t = m_i theta(0) + sum_m m_j theta(r_m / h), the mass-weighted sum
+    of the summation density h^dim rho_i (one profile evaluation per term; C = the
+    normalisation of theta, jj the indices j of the distances r)."""
+    f0 = _profile(0.0, dim, kid)[0]
+    s = C * f0
+    t = m[i] * C * f0
     ds = 0.0
     for e in range(r.shape[0]):
         q = r[e] / h
@@ -294,7 +280,7 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
                 lo = hc
                 if not checked:  # is there a root below hmax at all?
                     checked = True
-                    if _S_shaped(r, hmax[i], dim, kid, support, C)[0] < target:
+                    if _S_rho_shaped(r, jj, m, i, hmax[i], dim, kid, support, C)[0] < target:
                         flagged[i] = True
                         hc = hmax[i]
                         s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
