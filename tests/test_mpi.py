@@ -252,7 +252,9 @@ def test_error_on_one_rank_ends_all(tmp_path):
     blocked.mkdir()
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 2, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("hybrid: error:")]
+    # stripped: Open MPI's forwarding of rank 1's stderr, interleaved with its own MPI_Abort
+    # notice, can put a space before the line (seen once in a CI run)
+    lines = [ln.strip() for ln in err.splitlines() if ln.strip().startswith("hybrid: error:")]
     assert len(lines) == 1 and "run_00003.r00001.vtu" in lines[0], err
 
 
