@@ -173,9 +173,10 @@ def _fv_planar_3d(ctx):
 
 
 def _fv_hllc(ctx):
-    """The README's figures for the HLLC flux alone (the shipped FV cases use the adaptive
-    flux, except the tetrahedra, which keep HLLC; those with the adaptive flux): 1D Sod, Lax
-    and Toro 123 at N = 400, Sod at N = 1600, and the planar tubes against 1D."""
+    """The README's figures in parentheses, with the other flux than the shipped case's: HLLC
+    for 1D Sod, Lax and Toro 123 at N = 400, Sod at N = 1600 and the triangle tube (the
+    shipped cases use the adaptive flux); the adaptive flux for the tetrahedra (shipped with
+    HLLC). Each planar tube against 1D runs at the same N with the same flux."""
     from hybrid.studies import fv
 
     H = {"scheme.flux": "hllc"}
