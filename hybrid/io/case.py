@@ -222,9 +222,7 @@ def restart_case(case: dict, overrides=None) -> dict:
             raise CaseError(f"--set {'.'.join(path)}: a restart can change only "
                             f"{' and '.join(s + '.*' for s in RESTART_SECTIONS)} keys "
                             "(the rest is the checkpoint's)")
-    raw = copy.deepcopy(case)
-    raw["_source"] = raw.pop("source", "")
-    return resolve_case(apply_overrides(raw, overrides))
+    return load_case(case, overrides)
 
 
 def case_path(case: dict, relative: str) -> Path:
