@@ -7,7 +7,7 @@
     hybrid bench [NAME ...]
     mpiexec -n K hybrid bench --mpi [fv2d | sph_ale2d] [--size small] [--threads N]
     mpiexec -n K hybrid run CASE.toml ...   (finite-volume cases; the extra hybrid[mpi])
-    hybrid validate [--quick] [--also STUDY ...] [--out DIR] [--only STUDY ...]
+    hybrid validate [--quick] [--also STUDY ...] [--out DIR] [--only STUDY ...] [--jobs N]
     hybrid --version
 
 Exit codes: 0 done; 2 bad input (one line ``hybrid: error: ...``: case, override, path,
@@ -111,7 +111,7 @@ def cmd_validate(args) -> int:
     from hybrid.validate import checked_list, run_validation
 
     result = run_validation(quick=args.quick, out_dir=args.out, only=args.only, also=args.also,
-                            log=lambda m: print(m, file=sys.stderr, flush=True))
+                            jobs=args.jobs, log=lambda m: print(m, file=sys.stderr, flush=True))
     print(checked_list(result))
     print(f"report: {result['report']}")
     return 0 if result["passed"] else 1
@@ -161,6 +161,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies")
     v.add_argument("--also", nargs="+", metavar="STUDY", help="add these studies to the quick set "
                    "(.ci/run: the full set's studies behind README figures)")
+    v.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run the studies in N processes (default 1; .ci/run: 2, one per core)")
     v.set_defaults(func=cmd_validate)
     return ap
 

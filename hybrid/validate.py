@@ -23,6 +23,7 @@ Timings (benchmarks) are reported by ``hybrid bench``, never checked here.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import threading
 import time
@@ -481,7 +482,7 @@ def _cases(ctx, quick: bool):
     out = {}
     for p in sorted(CASES.glob("*.toml")):
         case = load_case(p)
-        if get_initial(case["initial"]["type"]).exact is None:
+        if get_initial(case["initial"]["type"]).exact is None or not case["initial"]["exact"]:
             continue
         if (quick and p.stem not in QUICK_CASES) or (not quick and p.stem in RUN_BY_STUDIES):
             continue
@@ -778,29 +779,92 @@ def _signals_stop_validation():
             signal.signal(s, h)
 
 
-def run_validation(quick=False, out_dir="runs/validate", only=None, log=print, also=None) -> dict:
-    """Run the selected studies, evaluate every check they answer, write report.md. SIGINT
-    or SIGTERM ends it at once (KeyboardInterrupt; no report is written)."""
+def run_validation(quick=False, out_dir="runs/validate", only=None, log=print, also=None,
+                   jobs: int = 1) -> dict:
+    """Run the selected studies (in ``jobs`` worker processes when jobs > 1), evaluate every
+    check they answer, write report.md. SIGINT or SIGTERM ends it at once (KeyboardInterrupt;
+    the workers are terminated; no report is written)."""
+    if not (isinstance(jobs, int) and jobs >= 1):
+        from hybrid.errors import CaseError
+
+        raise CaseError(f"validate: --jobs {jobs}: expected a whole number >= 1")
     with _signals_stop_validation():
-        return _run_validation(quick, out_dir, only, log, also)
+        return _run_validation(quick, out_dir, only, log, also, jobs)
 
 
-def _run_validation(quick, out_dir, only, log, also) -> dict:
+def run_study(name: str, ctx: Context) -> tuple:
+    """One study: (values or None, error or None, traceback text, (wall, CPU) seconds); a
+    study that raises is a failed study, reported (its traceback in the log)."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    try:
+        values, error, tb = STUDIES[name].func(ctx), None, ""
+    except Exception as e:
+        values, error, tb = None, f"{type(e).__name__}: {' '.join(str(e).split())}", traceback.format_exc()
+    return values, error, tb, (time.perf_counter() - w0, time.process_time() - c0)
+
+
+def _worker_exit(signum, frame):
+    """A worker of ``--jobs`` on SIGINT/SIGTERM: exit at once, silently (the parent, which
+    got the signal too or sent it through Pool.terminate, reports the interruption)."""
+    os._exit(128 + signum)
+
+
+_worker_exit.stops_at_once = True  # a run's safe stop leaves it in place
+
+
+def _worker_signals() -> None:
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _worker_exit)
+
+
+def _study_in_worker(name: str, out_dir: str) -> tuple:
+    """``run_study`` in a worker process of ``--jobs``: its outcome and its figures."""
+    ctx = Context(Path(out_dir))
+    return (*run_study(name, ctx), ctx.figures)
+
+
+def _run_studies(studies, ctx: Context, log, jobs: int) -> dict:
+    """{name: run_study outcome} of every study: in turn, or in a pool of ``jobs`` spawned
+    processes, the full set's long studies submitted first (the figures are listed in the
+    table's order either way)."""
+    outcomes = {}
+    if jobs == 1 or len(studies) == 1:
+        for s in studies:
+            log(f"validate: {s.name} ({s.what}) ...")
+            outcomes[s.name] = run_study(s.name, ctx)
+            log(f"validate: {s.name} done in {outcomes[s.name][3][0]:.1f} s")
+        return outcomes
+    import multiprocessing
+
+    order = [s for s in studies if not s.quick] + [s for s in studies if s.quick]
+    log(f"validate: {len(studies)} studies in {jobs} processes: " + ", ".join(s.name for s in order))
+    done = lambda name: lambda r: log(f"validate: {name} done in {r[3][0]:.1f} s")  # noqa: E731
+    with multiprocessing.get_context("spawn").Pool(min(jobs, len(studies)), _worker_signals) as pool:
+        pending = {s.name: pool.apply_async(_study_in_worker, (s.name, str(ctx.out_dir)),
+                                            callback=done(s.name)) for s in order}
+        figures = {}
+        for s in studies:
+            *outcomes[s.name], figures[s.name] = pending[s.name].get()
+    for s in studies:
+        ctx.figures.extend(figures[s.name])
+    return outcomes
+
+
+def _run_validation(quick, out_dir, only, log, also, jobs=1) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     studies = selection(quick, only, also)
     ctx = Context(out_dir)
     results, timing, errors = {}, {}, {}
-    for s in studies:
-        log(f"validate: {s.name} ({s.what}) ...")
-        w0, c0 = time.perf_counter(), time.process_time()
-        try:
-            results[s.name] = s.func(ctx)
-        except Exception as e:  # a failing study is a failed validation, reported
-            errors[s.name] = f"{type(e).__name__}: {' '.join(str(e).split())}"
-            log(traceback.format_exc())
-        timing[s.name] = (time.perf_counter() - w0, time.process_time() - c0)
-        log(f"validate: {s.name} done in {timing[s.name][0]:.1f} s")
+    w0 = time.perf_counter()
+    for name, (values, error, tb, wall_cpu) in _run_studies(studies, ctx, log, jobs).items():
+        if error is None:
+            results[name] = values
+        else:  # a failing study is a failed validation, reported
+            errors[name] = error
+            log(tb)
+        timing[name] = wall_cpu
+    total = (time.perf_counter() - w0, jobs)
     checks = list(CHECKS)
     for name in ("cases", "cases_full"):
         if name in results:
@@ -815,13 +879,13 @@ def _run_validation(quick, out_dir, only, log, also) -> dict:
         elif c.study in errors or f"{c.study}_full" in errors or (c.study in results):
             outcomes.append(Outcome(c, None, False))  # failed, or the key is missing
     report = write_report(out_dir, quick, studies, outcomes, timing, errors, ctx.figures, results,
-                          selected=bool(only), also=() if only else tuple(also or ()))
+                          selected=bool(only), also=() if only else tuple(also or ()), total=total)
     return {"outcomes": outcomes, "errors": errors, "timing": timing, "report": report,
             "results": results, "passed": all(o.ok for o in outcomes) and not errors}
 
 
 def write_report(out_dir: Path, quick, studies, outcomes, timing, errors, figures, results,
-                 selected: bool = False, also=()) -> Path:
+                 selected: bool = False, also=(), total=None) -> Path:
     from hybrid.report import fmt
 
     n_ok = sum(o.ok for o in outcomes)
@@ -855,6 +919,8 @@ def write_report(out_dir: Path, quick, studies, outcomes, timing, errors, figure
         lines.append(f"| {s.name} | {s.what} | {w:.1f} | {c:.1f} | "
                      f"{'**' + errors[s.name] + '**' if s.name in errors else 'ok'} |")
     lines.append("")
+    if total is not None:
+        lines += [f"All studies: {total[0]:.1f} s wall, {total[1]} process{'es' if total[1] > 1 else ''}.", ""]
     if figures:
         lines += ["## Figures", ""]
         for caption, name in figures:

@@ -105,22 +105,69 @@ def test_unknown_study_is_a_one_line_error(tmp_path, capsys):
     assert len(err) == 1 and "unknown study 'nope'" in err[0]
 
 
-def test_a_signal_ends_the_whole_validation(tmp_path):
+def _children(pid: int) -> list[int]:
+    """The live (not zombie) processes whose parent is pid (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_signal_ends_the_whole_validation(tmp_path, jobs):
     """SIGTERM during a study's run ends `hybrid validate` at once (exit 130, one line, no
-    report), not only that run (which would hand the study a truncated result)."""
+    report), not only that run (which would hand the study a truncated result); with --jobs,
+    its worker processes end with it."""
     import signal
     import subprocess
     import sys
     import time
 
     code = ("import sys; from hybrid.cli import main; "
-            f"sys.exit(main(['validate', '--only', 'fv_drift', '--out', {str(tmp_path)!r}]))")
+            f"sys.exit(main(['validate', '--only', 'fv_drift', 'fv_vortex_short', '--jobs', '{jobs}', "
+            f"'--out', {str(tmp_path)!r}]))")
     p = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
-    line = p.stderr.readline()  # the study has started
-    assert line.startswith("validate: fv_drift"), line
+    line = p.stderr.readline()  # the studies have started
+    assert line.startswith("validate: fv_drift" if jobs == 1 else "validate: 2 studies in 2 processes"), line
+    workers = []
+    for _ in range(300 if jobs == 2 else 0):  # wait for the two workers (spawned: up to 30 s)
+        workers = [w for w in _children(p.pid) if b"spawn_main" in Path(f"/proc/{w}/cmdline").read_bytes()]
+        if len(workers) == 2:
+            break
+        time.sleep(0.1)
+    assert len(workers) == (2 if jobs == 2 else 0), workers
     time.sleep(1.0)
     p.send_signal(signal.SIGTERM)
     err = p.stderr.read().strip().splitlines()
     assert p.wait(timeout=60) == 130
     assert err[-1] == "hybrid: interrupted (SIGTERM received)", err
+    assert not any("Traceback" in ln for ln in err), err
     assert not (tmp_path / "report.md").exists()
+    time.sleep(0.5)
+    assert not [w for w in workers if _alive(w)]
+
+
+def test_jobs_give_the_same_values_and_figures_as_one_process(tmp_path):
+    """--jobs 2 runs each study in a worker: the same values bit for bit, the figures listed
+    in the table's order."""
+    one = V.run_validation(only=["exact_sedov", "fv_sod", "fv_riemann"], out_dir=tmp_path / "1",
+                           log=lambda m: None)
+    two = V.run_validation(only=["exact_sedov", "fv_sod", "fv_riemann"], out_dir=tmp_path / "2",
+                           log=lambda m: None, jobs=2)
+    assert two["results"] == one["results"] and two["passed"] and one["passed"]
+    r1, r2 = ((tmp_path / d / "report.md").read_text() for d in "12")
+    figs = lambda r: [ln for ln in r.splitlines() if ln.startswith("![")]  # noqa: E731
+    assert figs(r2) == figs(r1) and figs(r1)
+    assert "All studies:" in r2 and "2 processes" in r2
