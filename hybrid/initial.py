@@ -430,6 +430,24 @@ INITIAL_CONDITIONS: dict[str, InitialCondition] = {
 }
 
 
+#: initial.exact, taken by every initial condition that has an exact solution
+EXACT = Param(True, bool, "compare the run with this initial condition's exact solution (L1 "
+              "errors, exact curves); false where walls or obstacles make it not the case's "
+              "solution (a cylinder in a uniform stream, a blast in a closed box)")
+for _ic in INITIAL_CONDITIONS.values():
+    if _ic.exact is not None:
+        _ic.params["exact"] = EXACT
+
+
+def exact_of(case: dict, law):
+    """exact(x, t) -> W of a resolved case, or None: its initial condition has no exact
+    solution, or the case says it is not its solution (initial.exact = false)."""
+    ic = get_initial(case["initial"]["type"])
+    if ic.exact is None or not case["initial"].get("exact", True):
+        return None
+    return ic.exact(case["initial"], law)
+
+
 def get_initial(name: str) -> InitialCondition:
     try:
         return INITIAL_CONDITIONS[name]

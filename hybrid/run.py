@@ -30,7 +30,7 @@ import numpy as np
 import hybrid
 from hybrid.errors import CaseError, SolverError, UnphysicalState
 from hybrid.io.case import load_case, restart_case
-from hybrid.initial import get_initial
+from hybrid.initial import exact_of, get_initial
 from hybrid.mpi.comm import SERIAL
 from hybrid.physics import Euler
 from hybrid.schemes import get_scheme
@@ -110,8 +110,7 @@ def build(case: dict, comm=SERIAL):
         scheme = get_scheme(case["scheme"]["name"]).from_case(case, law)
     ic = get_initial(case["initial"]["type"])
     state = scheme.initial_state(lambda x: ic.primitive(np.asarray(x), case["initial"], law))
-    exact = ic.exact(case["initial"], law) if ic.exact is not None else None
-    return law, scheme, state, exact
+    return law, scheme, state, exact_of(case, law)
 
 
 #: below this many points a run uses one thread (unless told otherwise): a parallel kernel
@@ -643,11 +642,10 @@ def exact_for_run(run_dir):
 def exact_fields(case: dict):
     """``exact(x, t) -> dict of fields`` of a resolved case, or None without an exact
     solution; x (M, k) points, padded with zeros to the case's dimension."""
-    ic = get_initial(case["initial"]["type"])
-    if ic.exact is None:
-        return None
     law = make_law(case)
-    W_exact = ic.exact(case["initial"], law)
+    W_exact = exact_of(case, law)
+    if W_exact is None:
+        return None
 
     def exact(x, t):
         x = np.asarray(x, dtype=float)

@@ -58,3 +58,20 @@ def test_a_resolved_case_resolves_to_itself(path):
 
     case = load_case(path)
     assert load_case(case) == case
+
+
+def test_initial_exact_false_scores_no_error(tmp_path):
+    """initial.exact = false (a uniform stream past an obstacle): the run reports no L1 error
+    against the initial condition's exact solution; the same case with it true does."""
+    from hybrid.errors import CaseError
+    from hybrid.run import exact_fields
+    from hybrid.io.case import load_case
+
+    case = CASES / "step_mach3_fv.toml"
+    assert load_case(case)["initial"]["exact"] is False
+    off = run_case(case, write=False, max_steps=2)
+    on = run_case(case, write=False, max_steps=2, overrides={"initial.exact": True})
+    assert off.errors == {} and exact_fields(off.case) is None
+    assert set(on.errors) >= {"density", "pressure"} and on.errors["density"] > 0.0
+    with pytest.raises(CaseError, match="initial: 'exact' must be true/false, got 3"):
+        load_case(case, {"initial.exact": 3})
