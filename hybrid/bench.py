@@ -135,16 +135,16 @@ def bench_fv1d_hancock(repeats=5, size="full"):
             "outside_numba_fraction": statistics.median(outside)}
 
 
-def _loop_cpu(case, repeats):
-    """(median process time of ``repeats`` run loops of ``case`` (1D FV), steps), after a
-    warm-up, on the threads ``run_case`` would use."""
+def _loop_cpu(case, repeats, threads=None):
+    """(median process time of ``repeats`` run loops of ``case``, steps), after a warm-up, on
+    ``threads`` threads (None: those ``run_case`` would use)."""
     from hybrid.run import RunLoop, kernel_threads
 
     RunLoop(case, write=False, max_steps=2).run()
     cpu = []
     for _ in range(repeats):
         loop = RunLoop(case, write=False)
-        with kernel_threads(loop.scheme.mesh.n_cells):  # run_case's rule: 1 below 20 000 cells
+        with kernel_threads(loop.scheme.mesh.n_cells, threads):  # run_case's rule: 1 below 20 000 cells
             c0 = time.process_time()
             while loop.t < loop.t_end * (1 - 1e-14):
                 loop.advance(loop.time_step())
@@ -183,6 +183,49 @@ def bench_fv1d_accuracy(repeats=5, size="full"):
             "l1_scatter": float(np.max(np.abs(np.asarray(errors) / fit - 1.0))),
             "threads": 1, "cells_at_target": n_star, "cpu_seconds_at_target": float(np.exp(np.polyval(q, math.log(n_star)))),
             "cpu_seconds_per_cell_update": float(times[-1] / (Ns[-1] * steps[-1]))}
+
+
+#: the accuracy of ``bench_fv2d_accuracy``: isentropic vortex L1(rho) after one period
+FV2D_TARGET_L1 = 3e-4
+
+
+def bench_fv2d_accuracy(repeats=3, size="full"):
+    """CPU time to reach the isentropic vortex's L1(rho) = 3e-4 after one period (t = 10;
+    cases/isentropic_vortex_fv.toml as shipped: SSP-RK3, HLLC, Venkatakrishnan, CFL 0.6, on
+    one thread): the run loop's process time and the L1 against exact triangle averages on
+    the periodic meshes vortex_periodic_tri_0-2 (2380-38088 triangles; 'small': levels 0-1 to
+    t = 2). N = sqrt(cells / area); N* from the least-squares power law of L1 in N, the CPU
+    time at N* from the power law of the times: the figure to compare with another code's
+    (a structured grid's N = cells per unit length), fitted the same way."""
+    from hybrid.io.case import load_case
+    from hybrid.io.cases import find_case
+    from hybrid.run import run_case
+    from hybrid.studies.fv import MESHES, _vortex_of
+
+    levels, t_end = ((0, 1, 2), 10.0) if size == "full" else ((0, 1), 2.0)
+    Ns, errors, times, steps, cells = [], [], [], [], []
+    for level in levels:
+        case = load_case(find_case("isentropic_vortex_fv"),
+                         {"mesh.file": str(MESHES / f"vortex_periodic_tri_{level}.msh"),
+                          "time.t_end": t_end, "output.snapshots": 1})
+        t, k = _loop_cpu(case, repeats, threads=1)
+        r = run_case(case, write=False, threads=1)
+        m = r.scheme.mesh
+        rho = _vortex_of(case).triangle_averages(m.points[m.cell_nodes], r.time)["density"]
+        times.append(t)
+        steps.append(k)
+        cells.append(m.n_cells)
+        Ns.append(math.sqrt(m.n_cells / m.volumes.sum()))
+        errors.append(float((m.volumes * np.abs(r.scheme.primitive(r.state)[:, 0] - rho)).sum()
+                            / m.volumes.sum()))
+    p = np.polyfit(np.log(Ns), np.log(errors), 1)
+    n_star = float(np.exp((math.log(FV2D_TARGET_L1) - p[1]) / p[0]))
+    q = np.polyfit(np.log(Ns), np.log(times), 1)
+    return {"benchmark": "fv2d_accuracy", "target_l1": FV2D_TARGET_L1, "t_end": t_end,
+            "order": float(-p[0]), "threads": 1, "N": Ns, "cells": cells, "steps": steps,
+            "l1_density": errors, "cpu_seconds": times, "N_at_target": n_star,
+            "cpu_seconds_at_target": float(np.exp(np.polyval(q, math.log(n_star)))),
+            "cpu_seconds_per_cell_step": float(times[-1] / (cells[-1] * steps[-1]))}
 
 
 def fv2d_case(size="full", integrator="ssp_rk2"):
@@ -468,7 +511,7 @@ def bench_hybrid2d(repeats=5, size="full"):
 
 
 BENCHMARKS = {"fv1d_hancock": bench_fv1d_hancock, "fv1d_accuracy": bench_fv1d_accuracy, "fv2d": bench_fv2d,
-              "fv2d_hancock": bench_fv2d_hancock}
+              "fv2d_hancock": bench_fv2d_hancock, "fv2d_accuracy": bench_fv2d_accuracy}
 BENCHMARKS.update(sph2d=bench_sph2d, sph2d_neighbours=bench_sph2d_neighbours)
 BENCHMARKS.update(sph_ale2d=bench_sph_ale2d, hybrid2d=bench_hybrid2d)
 

@@ -170,3 +170,16 @@ def test_fv1d_accuracy_fit_predicts_an_unseen_resolution():
     e = run_case(find_case("sod_fv"), overrides={"mesh.cells": [n]}, write=False).errors["density"]
     assert abs(e / FV1D_TARGET_L1 - 1.0) <= 0.2, (n, e, r)
     assert r["cpu_seconds_at_target"] > 0.0
+
+
+def test_fv2d_accuracy_measures_the_vortex_study_l1():
+    """bench fv2d_accuracy ('small': levels 0-1 to t = 2) scores a level by the vortex
+    study's measure (L1 against exact triangle averages, ``vortex_run``), bit for bit, and
+    its power law gives the scheme's second order on this smooth flow."""
+    from hybrid.bench import bench_fv2d_accuracy
+    from hybrid.studies.fv import vortex_run
+
+    r = bench_fv2d_accuracy(repeats=1, size="small")
+    assert r["l1_density"][0] == vortex_run(0, t_end=2.0)["density"], r
+    assert 1.8 <= r["order"] <= 2.3, r
+    assert r["threads"] == 1 and min(r["cpu_seconds"]) > 0.0
