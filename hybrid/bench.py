@@ -136,8 +136,8 @@ def bench_fv1d_hancock(repeats=5, size="full"):
 
 
 def _loop_cpu(case, repeats, threads=None):
-    """(median process time of ``repeats`` run loops of ``case``, steps), after a warm-up, on
-    ``threads`` threads (None: those ``run_case`` would use)."""
+    """(median process time of ``repeats`` run loops of ``case``, steps, the last loop), after
+    a warm-up, on ``threads`` threads (None: those ``run_case`` would use)."""
     from hybrid.run import RunLoop, kernel_threads
 
     RunLoop(case, write=False, max_steps=2).run()
@@ -149,7 +149,7 @@ def _loop_cpu(case, repeats, threads=None):
             while loop.t < loop.t_end * (1 - 1e-14):
                 loop.advance(loop.time_step())
             cpu.append(time.process_time() - c0)
-    return statistics.median(cpu), loop.step
+    return statistics.median(cpu), loop.step, loop
 
 
 #: the accuracy of ``bench_fv1d_accuracy``: Sod L1(rho) on exact cell averages
@@ -171,7 +171,7 @@ def bench_fv1d_accuracy(repeats=5, size="full"):
     errors, times, steps = [], [], []
     for n in Ns:
         case = load_case(find_case("sod_fv"), {"mesh.cells": [int(n)]})
-        t, k = _loop_cpu(case, repeats)
+        t, k, _ = _loop_cpu(case, repeats)
         times.append(t)
         steps.append(k)
         errors.append(run_case(case, write=False).errors["density"])
@@ -193,13 +193,12 @@ def bench_fv2d_accuracy(repeats=3, size="full"):
     """CPU time to reach the isentropic vortex's L1(rho) = 3e-4 after one period (t = 10;
     cases/isentropic_vortex_fv.toml as shipped: SSP-RK3, HLLC, Venkatakrishnan, CFL 0.6, on
     one thread): the run loop's process time and the L1 against exact triangle averages on
-    the periodic meshes vortex_periodic_tri_0-2 (2380-38088 triangles; 'small': levels 0-1 to
+    the periodic meshes vortex_periodic_tri_0-2 (2406-37984 triangles; 'small': levels 0-1 to
     t = 2). N = sqrt(cells / area); N* from the least-squares power law of L1 in N, the CPU
     time at N* from the power law of the times: the figure to compare with another code's
     (a structured grid's N = cells per unit length), fitted the same way."""
     from hybrid.io.case import load_case
     from hybrid.io.cases import find_case
-    from hybrid.run import run_case
     from hybrid.studies.fv import MESHES, _vortex_of
 
     levels, t_end = ((0, 1, 2), 10.0) if size == "full" else ((0, 1), 2.0)
@@ -208,15 +207,14 @@ def bench_fv2d_accuracy(repeats=3, size="full"):
         case = load_case(find_case("isentropic_vortex_fv"),
                          {"mesh.file": str(MESHES / f"vortex_periodic_tri_{level}.msh"),
                           "time.t_end": t_end, "output.snapshots": 1})
-        t, k = _loop_cpu(case, repeats, threads=1)
-        r = run_case(case, write=False, threads=1)
-        m = r.scheme.mesh
-        rho = _vortex_of(case).triangle_averages(m.points[m.cell_nodes], r.time)["density"]
+        t, k, loop = _loop_cpu(case, repeats, threads=1)
+        m = loop.scheme.mesh
+        rho = _vortex_of(case).triangle_averages(m.points[m.cell_nodes], loop.t)["density"]
         times.append(t)
         steps.append(k)
         cells.append(m.n_cells)
         Ns.append(math.sqrt(m.n_cells / m.volumes.sum()))
-        errors.append(float((m.volumes * np.abs(r.scheme.primitive(r.state)[:, 0] - rho)).sum()
+        errors.append(float((m.volumes * np.abs(loop.scheme.primitive(loop.state)[:, 0] - rho)).sum()
                             / m.volumes.sum()))
     p = np.polyfit(np.log(Ns), np.log(errors), 1)
     n_star = float(np.exp((math.log(FV2D_TARGET_L1) - p[1]) / p[0]))
