@@ -812,7 +812,12 @@ def _worker_exit(signum, frame):
 _worker_exit.stops_at_once = True  # a run's safe stop leaves it in place
 
 
-def _worker_signals() -> None:
+def _worker_init(threads: int) -> None:
+    """A worker of ``--jobs``: its share of the cores as numba threads (two workers that
+    each ran every parallel kernel on all cores slowed some studies 12x), its signals."""
+    from numba import set_num_threads
+
+    set_num_threads(threads)
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _worker_exit)
 
@@ -825,8 +830,8 @@ def _study_in_worker(name: str, out_dir: str) -> tuple:
 
 def _run_studies(studies, ctx: Context, log, jobs: int) -> dict:
     """{name: run_study outcome} of every study: in turn, or in a pool of ``jobs`` spawned
-    processes, the full set's long studies submitted first (the figures are listed in the
-    table's order either way)."""
+    processes sharing the numba threads, the full set's long studies submitted first (the
+    figures are listed in the table's order either way)."""
     outcomes = {}
     if jobs == 1 or len(studies) == 1:
         for s in studies:
@@ -836,10 +841,15 @@ def _run_studies(studies, ctx: Context, log, jobs: int) -> dict:
         return outcomes
     import multiprocessing
 
+    from numba import get_num_threads
+
     order = [s for s in studies if not s.quick] + [s for s in studies if s.quick]
-    log(f"validate: {len(studies)} studies in {jobs} processes: " + ", ".join(s.name for s in order))
     done = lambda name: lambda r: log(f"validate: {name} done in {r[3][0]:.1f} s")  # noqa: E731
-    with multiprocessing.get_context("spawn").Pool(min(jobs, len(studies)), _worker_signals) as pool:
+    workers = min(jobs, len(studies))
+    threads = max(1, get_num_threads() // workers)
+    log(f"validate: {len(studies)} studies in {workers} processes of {threads} numba "
+        f"thread{'s' if threads > 1 else ''}: " + ", ".join(s.name for s in order))
+    with multiprocessing.get_context("spawn").Pool(workers, _worker_init, (threads,)) as pool:
         pending = {s.name: pool.apply_async(_study_in_worker, (s.name, str(ctx.out_dir)),
                                             callback=done(s.name)) for s in order}
         figures = {}
