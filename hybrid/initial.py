@@ -439,13 +439,15 @@ for _ic in INITIAL_CONDITIONS.values():
         _ic.params["exact"] = EXACT
 
 
+def has_exact(case: dict) -> bool:
+    """Whether a resolved case is scored against an exact solution: its initial condition has
+    one, and the case does not say it is not its solution (initial.exact = false)."""
+    return get_initial(case["initial"]["type"]).exact is not None and case["initial"].get("exact", True)
+
+
 def exact_of(case: dict, law):
-    """exact(x, t) -> W of a resolved case, or None: its initial condition has no exact
-    solution, or the case says it is not its solution (initial.exact = false)."""
-    ic = get_initial(case["initial"]["type"])
-    if ic.exact is None or not case["initial"].get("exact", True):
-        return None
-    return ic.exact(case["initial"], law)
+    """exact(x, t) -> W of a resolved case, or None (``has_exact``)."""
+    return get_initial(case["initial"]["type"]).exact(case["initial"], law) if has_exact(case) else None
 
 
 def get_initial(name: str) -> InitialCondition:

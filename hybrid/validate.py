@@ -474,7 +474,7 @@ def _hybrid_sedov(ctx):
 def _cases(ctx, quick: bool):
     """Every shipped case with an exact solution, run to its end: its L1 errors and its
     conservation drift (conservative schemes: <= 1e-12)."""
-    from hybrid.initial import get_initial
+    from hybrid.initial import has_exact
     from hybrid.io.case import load_case
     from hybrid.run import run_case
     from hybrid.studies.fv import CASES
@@ -482,7 +482,7 @@ def _cases(ctx, quick: bool):
     out = {}
     for p in sorted(CASES.glob("*.toml")):
         case = load_case(p)
-        if get_initial(case["initial"]["type"]).exact is None or not case["initial"]["exact"]:
+        if not has_exact(case):
             continue
         if (quick and p.stem not in QUICK_CASES) or (not quick and p.stem in RUN_BY_STUDIES):
             continue
