@@ -109,8 +109,10 @@ def test_simplex_geometry_exact(cls, nsub):
     P = m.p[:, m.t]                                   # (dim, nv, nc)
     E = P[:, 1:, :] - P[:, :1, :]                      # edge vectors
     vol = np.abs(np.linalg.det(np.moveaxis(E, 2, 0))) / (1 if dim == 1 else 2 if dim == 2 else 6)
-    assert np.allclose(fm.volumes, vol, rtol=1e-13, atol=0)
-    assert np.allclose(fm.centroids, P.mean(axis=1).T, rtol=0, atol=1e-14)
+    src = fm.source_cells                              # fm's cells in the input's numbering
+    assert np.array_equal(np.sort(src), np.arange(m.t.shape[1]))
+    assert np.allclose(fm.volumes, vol[src], rtol=1e-13, atol=0)
+    assert np.allclose(fm.centroids, P.mean(axis=1).T[src], rtol=0, atol=1e-14)
     Q = fm.points[fm.cell_nodes]                       # output cells positively oriented
     assert np.all(np.linalg.det(Q[:, 1:, :] - Q[:, :1, :]) > 0)
 
@@ -126,7 +128,7 @@ def test_parallelepiped_geometry_exact(cls):
     fm = from_skfem(affine(ref, J, b))
     assert np.allclose(fm.volumes, abs(np.linalg.det(J)) * 0.25 ** dim, rtol=1e-13, atol=0)
     xref = ref.p[:, ref.t].mean(axis=1).T
-    assert np.allclose(fm.centroids, xref @ J.T + b, rtol=0, atol=1e-14)
+    assert np.allclose(fm.centroids, (xref @ J.T + b)[fm.source_cells], rtol=0, atol=1e-14)
 
 
 def test_quad_geometry_against_shoelace():

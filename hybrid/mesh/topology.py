@@ -17,6 +17,7 @@ import numpy as np
 
 from hybrid.errors import CaseError
 from hybrid.mesh.geometry import cell_geometry, face_geometry
+from hybrid.mesh.ordering import morton_order
 from hybrid.pairs import PairSet
 
 #: topological dimension of each supported meshio cell type
@@ -58,6 +59,8 @@ class FVMesh:
                                  meshio.Mesh(points, cells) writes the mesh; the array
                                  alone is ``cell_nodes``
     global_ids  (n_cells,)       int64 global cell ids (arange for a single domain)
+    source_cells (n_cells,)      index of each cell in the connectivity the mesh was built
+                                 from (the cells are renumbered along the Morton curve)
     periodic    {axis: period}   axes made periodic by ``make_periodic``
     """
 
@@ -76,6 +79,7 @@ class FVMesh:
     cell_type: str
     global_ids: np.ndarray
     periodic: dict[int, float] = field(default_factory=dict)
+    source_cells: np.ndarray | None = None
 
     @property
     def n_cells(self) -> int:
@@ -167,6 +171,8 @@ def assemble(points, cells, cell_type, fnodes, t2f, f2t, geom_cells=None):
     points (npoints, dim); cells (nc, nv) in meshio order (output); fnodes (nf, nfv) face
     vertices in cyclic order; t2f (nc, nfpc); f2t (nf, 2) owner/neighbour (-1: boundary);
     geom_cells (nc, nv') vertices of each cell for the vertex mean (default ``cells``).
+    In 2D and 3D the cells are renumbered along the Morton curve and the interior faces
+    sorted by their cells (``hybrid.mesh.ordering``), for memory locality.
     Returns (mesh, bface) with bface (n_bfaces,) the face index of each boundary face.
     """
     dim = CELL_DIM[cell_type]
@@ -176,6 +182,13 @@ def assemble(points, cells, cell_type, fnodes, t2f, f2t, geom_cells=None):
     t2f = np.ascontiguousarray(t2f, dtype=np.int64)
     f2t = np.asarray(f2t, dtype=np.int64)
     gc = cells if geom_cells is None else np.ascontiguousarray(geom_cells, dtype=np.int64)
+    perm = np.arange(cells.shape[0], dtype=np.int64)
+    if dim >= 2:
+        perm = morton_order(points[gc].mean(axis=1))
+        new = np.empty_like(perm)
+        new[perm] = np.arange(perm.shape[0])
+        cells, gc, t2f = cells[perm], gc[perm], t2f[perm]
+        f2t = np.where(f2t >= 0, new[np.maximum(f2t, 0)], -1)
     if cell_type in ("triangle", "tetra"):  # positive orientation for output (VTK convention)
         P = points[cells]
         flip = np.linalg.det(P[:, 1:, :] - P[:, :1, :]) < 0.0
@@ -191,9 +204,12 @@ def assemble(points, cells, cell_type, fnodes, t2f, f2t, geom_cells=None):
     if np.any(sgn == 0.0):
         raise CaseError("mesh has degenerate faces (face centroid in the plane of its owner centroid)")
     A *= sgn[:, None]
-    inner = f2t[:, 1] >= 0
-    bface = np.flatnonzero(~inner)
-    nfi = int(np.count_nonzero(inner))
+    bface = np.flatnonzero(f2t[:, 1] < 0)
+    inner = np.flatnonzero(f2t[:, 1] >= 0)
+    if dim >= 2:  # interior faces by (lower cell, higher cell): the face loops walk the cells in order
+        lo, hi = np.minimum(f2t[inner, 0], f2t[inner, 1]), np.maximum(f2t[inner, 0], f2t[inner, 1])
+        inner = inner[np.lexsort((hi, lo))]
+    nfi = int(inner.shape[0])
     faces = PairSet(i=np.ascontiguousarray(owner[inner]), j=np.ascontiguousarray(f2t[inner, 1]),
                     A=np.ascontiguousarray(A[inner]), x=np.ascontiguousarray(X[inner]))
     mesh = FVMesh(
@@ -202,7 +218,7 @@ def assemble(points, cells, cell_type, fnodes, t2f, f2t, geom_cells=None):
         bcell=np.ascontiguousarray(owner[bface]), bA=np.ascontiguousarray(A[bface]),
         bx=np.ascontiguousarray(X[bface]), btag=np.zeros(bface.shape[0], dtype=np.int64),
         tag_names={}, points=points, cells=[(cell_type, cells)], cell_type=cell_type,
-        global_ids=np.arange(cen.shape[0], dtype=np.int64),
+        global_ids=np.arange(cen.shape[0], dtype=np.int64), source_cells=perm,
     )
     return mesh, bface
 

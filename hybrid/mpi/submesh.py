@@ -48,5 +48,6 @@ def submesh(mesh: FVMesh, cells: np.ndarray) -> tuple[FVMesh, np.ndarray]:
         btag=c(btag), tag_names=dict(mesh.tag_names), points=c(mesh.points[used]),
         cells=[(mesh.cell_type, c(conn.reshape(nodes.shape).astype(np.int64)))],
         cell_type=mesh.cell_type, global_ids=c(mesh.global_ids[cells]),
-        periodic=dict(mesh.periodic))
+        periodic=dict(mesh.periodic),
+        source_cells=None if mesh.source_cells is None else c(mesh.source_cells[cells]))
     return sub, np.arange(int(real.sum()), dtype=np.int64)
