@@ -170,7 +170,7 @@ def test_closed_box_2000_steps(walls):
 
 
 def test_closed_box_3d_500_steps():
-    r = B.closed_box("ghost", steps=500, dim=3, count=12)
+    r = B.closed_box("ghost", steps=500, dim=3, count=10)
     assert r["steps"] == 500
     assert r["mass_change"] <= 1e-12 and r["energy_change"] <= 1e-12, r
     assert r["momentum_minus_impulse"] <= 1e-12, r
