@@ -329,3 +329,16 @@ def test_edges_1d_and_idempotent_periodic():
     assert make_periodic(make_periodic(v, 0), 1) is v
     with pytest.raises(CaseError, match="edges_1d"):
         v.edges_1d()
+
+
+@pytest.mark.parametrize("dim,bits", [(2, 31), (3, 21)])
+def test_morton_order_interleaves_the_coordinate_bits(dim, bits):
+    """The bit spread against a bit-by-bit reference (bit b of axis a goes to bit dim*b + a),
+    and the order it gives on a 4 x 4 lattice: the Z curve."""
+    from hybrid.mesh.ordering import _spread, morton_order
+
+    v = np.random.default_rng(dim).integers(0, 2 ** bits, 500)
+    ref = [sum(((int(x) >> b) & 1) << (dim * b) for b in range(bits)) for x in v]
+    assert [int(s) for s in _spread(v, dim)] == ref
+    grid = np.array([[i, j] for j in range(4) for i in range(4)], dtype=float)
+    assert morton_order(grid).tolist() == [0, 1, 4, 5, 2, 3, 6, 7, 8, 9, 12, 13, 10, 11, 14, 15]
