@@ -180,6 +180,16 @@ def pair_offset(x, i, j, period):
     return d0, d1, d2, r2
 
 
+@njit(cache=True)
+def longest_row(offsets):
+    """max_i (offsets[i+1] - offsets[i]) of a CSR list (0 when it has no rows): the size of a
+    per-row work buffer."""
+    k = 0
+    for i in range(offsets.shape[0] - 1):
+        k = max(k, offsets[i + 1] - offsets[i])
+    return k
+
+
 @threaded(cache=True)
 def _cell_coords(x, lo, cs, nc, per, cc, cid):
     """Integer cell coordinates cc (N, 3) and flat cell id of every particle (x inside the box)."""

@@ -54,7 +54,7 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.pairs import PairSet
 from hybrid.parallel import threaded
-from hybrid.particles.kernels import dw, get_kernel, w as kernel_w
+from hybrid.particles.kernels import _fprime, dw, get_kernel, w as kernel_w
 from hybrid.particles.neighbours import Neighbours, min_image, pair_offset
 
 
@@ -74,6 +74,15 @@ def _gfac(r, h, dim, kid):
     """dW/dr(r, h) / r, so that grad_i W(x_i - x_j, h) = _gfac * (x_i - x_j); 0 at r = 0."""
     if r > 0.0:
         return dw(r, h, dim, kid) / r
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _gfac_h(r, ih, gn, dim, kid):
+    """``_gfac(r, h)`` = C_d f'(r/h) / (h^(d+1) r) from ih = 1/h and gn = C_d / h^(d+1),
+    which a row or a pass computes once (one division per pair, by r, instead of three)."""
+    if r > 0.0:
+        return gn * _fprime(r * ih, dim, kid) / r
     return 0.0
 
 

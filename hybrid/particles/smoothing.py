@@ -26,7 +26,7 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.parallel import threaded
 from hybrid.particles.kernels import dtheta, get_kernel, theta, w as kernel_w
-from hybrid.particles.neighbours import Box, Neighbours, find_neighbours, min_image
+from hybrid.particles.neighbours import Box, Neighbours, find_neighbours, longest_row, min_image
 
 METHODS = {"newton": 0, "fixed_point": 1}
 VOLUME_SOURCES = ("geometry", "mass")
@@ -71,52 +71,57 @@ def _solve_h(x, hg, hmax, off, idx, period, kid, support, target, method, tol, m
     flagged[i] = True when S_i(hmax_i) < target (the root lies beyond the candidates).
     """
     n, dim = x.shape
-    dist = np.empty(off[n])  # every particle's candidate distances (one allocation, not n)
-    for i in prange(n):
-        m = off[i + 1] - off[i]
-        r = dist[off[i]:off[i + 1]]
-        for e in range(m):
-            j = idx[off[i] + e]
-            r2 = 0.0
-            for a in range(dim):
-                d = min_image(x[i, a] - x[j, a], period[a])
-                r2 += d * d
-            r[e] = np.sqrt(r2)
-        hi = hmax[i]
-        s_hi = _S(r, hi, dim, kid, support)[0]
-        flagged[i] = s_hi < target
-        if flagged[i]:
-            h[i] = hi
-            w[i] = hi ** dim / s_hi
-            iters[i] = 0
-            continue
-        lo = 0.0
-        hc = min(max(hg[i], 1e-3 * hi), hi)
-        it = 0
-        while it < max_iter:
-            s, ds = _S(r, hc, dim, kid, support)
-            g = s - target
-            if abs(g) <= tol * target:
-                break
-            it += 1
-            if g < 0.0:
-                lo = hc
-            else:
-                hi = hc
-            if method == 0:
-                hn = hc - g / ds if ds > 0.0 else -1.0
-                if not (lo <= hn <= hi):
-                    hn = 0.5 * (lo + hi)
-            else:
-                hn = min(hc * (target / s) ** (1.0 / dim), hmax[i])
-            done = abs(hn - hc) <= tol * hc
-            hc = hn
-            if done:
-                break
-        s = _S(r, hc, dim, kid, support)[0]
-        h[i] = hc
-        w[i] = hc ** dim / s
-        iters[i] = it
+    kmax = longest_row(off)
+    blocks = min(n, 256)
+    # the candidate distances in one small buffer per block of rows (one buffer for all rows
+    # is fresh pages at every call, whose page faults cost a large part of the pass)
+    for b in prange(blocks):
+        dist = np.empty(kmax)
+        for i in range(b * n // blocks, (b + 1) * n // blocks):
+            m = off[i + 1] - off[i]
+            r = dist[:m]
+            for e in range(m):
+                j = idx[off[i] + e]
+                r2 = 0.0
+                for a in range(dim):
+                    d = min_image(x[i, a] - x[j, a], period[a])
+                    r2 += d * d
+                r[e] = np.sqrt(r2)
+            hi = hmax[i]
+            s_hi = _S(r, hi, dim, kid, support)[0]
+            flagged[i] = s_hi < target
+            if flagged[i]:
+                h[i] = hi
+                w[i] = hi ** dim / s_hi
+                iters[i] = 0
+                continue
+            lo = 0.0
+            hc = min(max(hg[i], 1e-3 * hi), hi)
+            it = 0
+            while it < max_iter:
+                s, ds = _S(r, hc, dim, kid, support)
+                g = s - target
+                if abs(g) <= tol * target:
+                    break
+                it += 1
+                if g < 0.0:
+                    lo = hc
+                else:
+                    hi = hc
+                if method == 0:
+                    hn = hc - g / ds if ds > 0.0 else -1.0
+                    if not (lo <= hn <= hi):
+                        hn = 0.5 * (lo + hi)
+                else:
+                    hn = min(hc * (target / s) ** (1.0 / dim), hmax[i])
+                done = abs(hn - hc) <= tol * hc
+                hc = hn
+                if done:
+                    break
+            s = _S(r, hc, dim, kid, support)[0]
+            h[i] = hc
+            w[i] = hc ** dim / s
+            iters[i] = it
 
 
 def gather_volume(x, h, neighbours: Neighbours, kernel="cubic_spline"):

@@ -79,10 +79,10 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.io.params import NUMBER, Param, one_of
 from hybrid.parallel import threaded
-from hybrid.particles.kernels import (_fboth, _profile, norm, support_factor, theta,
+from hybrid.particles.kernels import (_fboth, _hpow, _profile, norm, support_factor, theta,
                                      w as kernel_w)
-from hybrid.particles.neighbours import Neighbours, pair_offset
-from hybrid.particles.operators import _Ba, _gfac, _invert
+from hybrid.particles.neighbours import Neighbours, longest_row, pair_offset
+from hybrid.particles.operators import _Ba, _gfac, _gfac_h, _invert
 from hybrid.physics.euler import cons_to_prim_array
 from hybrid.schemes.particle_base import Geometry
 from hybrid.schemes.sph_classical import (
@@ -214,17 +214,18 @@ def _S_rho_shaped(r, jj, m, i, h, dim, kid, support, C):
     of the summation density h^dim rho_i (one profile evaluation per term; C = the
     normalisation of theta, jj the indices j of the distances r)."""
     f0 = _profile(0.0, dim, kid)[0]
-    s = C * f0
-    t = m[i] * C * f0
+    s = f0
+    t = m[i] * f0
     ds = 0.0
+    ih = 1.0 / h  # one division per evaluation, not two per term
     for e in range(r.shape[0]):
-        q = r[e] / h
+        q = r[e] * ih
         if q < support:
             f, df = _fboth(q, dim, kid)
-            s += C * f
-            t += m[jj[e]] * C * f
-            ds -= C * df * q / h
-    return s, ds, t
+            s += f
+            t += m[jj[e]] * f
+            ds += df * q
+    return C * s, -C * ds * ih, C * t
 
 
 @threaded(cache=True)
@@ -240,65 +241,70 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
     neighbours at any h <= hmax (``shaped_neighbours`` compacts them)."""
     n, dim = x.shape
     C = norm(dim, kid)
-    dist = np.empty(off[n])  # the candidates' distances and indices: one allocation, not 2n
-    cand = np.empty(off[n], dtype=np.int64)
-    for i in prange(n):
-        k = off[i + 1] - off[i]
-        r = dist[off[i]:off[i + 1]]
-        jj = cand[off[i]:off[i + 1]]
-        c = 0
-        nc = 0
-        for e in range(k):
-            j = idx[off[i] + e]
-            d0, d1, d2, _ = pair_offset(x, i, j, period)
-            si = _metric_norm(M, i, d0, d1, d2, dim)[0]
-            if si < support * hmax[i]:  # only these can enter the support
-                r[c] = si
-                jj[c] = j
-                c += 1
-                near[off[i] + nc] = j
-                nc += 1
-            elif _metric_norm(M, j, d0, d1, d2, dim)[0] < support * hmax[j]:
-                near[off[i] + nc] = j
-                nc += 1
-        ncnt[i] = nc
-        r = r[:c]
-        jj = jj[:c]
-        lo = 0.0
-        hi = hmax[i]
-        checked = False
-        flagged[i] = False
-        hc = min(max(hg[i], 1e-3 * hi), hi)
-        # t: the mass-weighted sum at hc, evaluated in the same pass as S (most particles
-        # keep their h: the first evaluation is then the last)
-        s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
-        for _ in range(max_iter):
-            g = s - target
-            if abs(g) <= tol * target:
-                break
-            if g < 0.0:
-                lo = hc
-                if not checked:  # is there a root below hmax at all?
-                    checked = True
-                    if _S_rho_shaped(r, jj, m, i, hmax[i], dim, kid, support, C)[0] < target:
-                        flagged[i] = True
-                        hc = hmax[i]
-                        s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
-                        break
-            else:
-                hi = hc
-            hn = hc - g / ds if ds > 0.0 else -1.0
-            if not (lo <= hn <= hi):
-                hn = 0.5 * (lo + hi)
-            done = abs(hn - hc) <= tol * hc
-            hc = hn
+    kmax = longest_row(off)
+    blocks = min(n, 256)
+    # the kept distances and indices in one small buffer per block of rows (one buffer for all
+    # rows is fresh pages at every call: their page faults cost a third of this pass)
+    for b in prange(blocks):
+        rbuf = np.empty(kmax)
+        jbuf = np.empty(kmax, dtype=np.int64)
+        for i in range(b * n // blocks, (b + 1) * n // blocks):
+            k = off[i + 1] - off[i]
+            r = rbuf[:k]
+            jj = jbuf[:k]
+            c = 0
+            nc = 0
+            for e in range(k):
+                j = idx[off[i] + e]
+                d0, d1, d2, _ = pair_offset(x, i, j, period)
+                si = _metric_norm(M, i, d0, d1, d2, dim)[0]
+                if si < support * hmax[i]:  # only these can enter the support
+                    r[c] = si
+                    jj[c] = j
+                    c += 1
+                    near[off[i] + nc] = j
+                    nc += 1
+                elif _metric_norm(M, j, d0, d1, d2, dim)[0] < support * hmax[j]:
+                    near[off[i] + nc] = j
+                    nc += 1
+            ncnt[i] = nc
+            r = r[:c]
+            jj = jj[:c]
+            lo = 0.0
+            hi = hmax[i]
+            checked = False
+            flagged[i] = False
+            hc = min(max(hg[i], 1e-3 * hi), hi)
+            # t: the mass-weighted sum at hc, evaluated in the same pass as S (most particles
+            # keep their h: the first evaluation is then the last)
             s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
-            if done:
-                break
-        h[i] = hc
-        w[i] = hc ** dim / s
-        if want_rho:
-            rho[i] = t / hc ** dim
+            for _ in range(max_iter):
+                g = s - target
+                if abs(g) <= tol * target:
+                    break
+                if g < 0.0:
+                    lo = hc
+                    if not checked:  # is there a root below hmax at all?
+                        checked = True
+                        if _S_rho_shaped(r, jj, m, i, hmax[i], dim, kid, support, C)[0] < target:
+                            flagged[i] = True
+                            hc = hmax[i]
+                            s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
+                            break
+                else:
+                    hi = hc
+                hn = hc - g / ds if ds > 0.0 else -1.0
+                if not (lo <= hn <= hi):
+                    hn = 0.5 * (lo + hi)
+                done = abs(hn - hc) <= tol * hc
+                hc = hn
+                s, ds, t = _S_rho_shaped(r, jj, m, i, hc, dim, kid, support, C)
+                if done:
+                    break
+            h[i] = hc
+            w[i] = hc ** dim / s
+            if want_rho:
+                rho[i] = t / hc ** dim
 
 
 @threaded(cache=True)
@@ -364,10 +370,13 @@ def shaped_moments(x, h, M, w, v, off, idx, period, kid, sel, gi, cnt, E, Gv):
     (the sums in scalars, padded to 3 x 3 with zeros, stored for the dim x dim block)."""
     n, dim = x.shape
     sf = support_factor(kid)
+    C = norm(dim, kid)
     for i in prange(n):
         e00 = e01 = e02 = e10 = e11 = e12 = e20 = e21 = e22 = 0.0
         g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
         c = 0
+        ih = 1.0 / h[i]
+        gn = C / _hpow(h[i], dim + 1)
         for e in range(off[i], off[i + 1]):
             j = idx[e]
             d0, d1, d2, _ = pair_offset(x, i, j, period)
@@ -375,10 +384,10 @@ def shaped_moments(x, h, M, w, v, off, idx, period, kid, sel, gi, cnt, E, Gv):
             if si >= sf * h[i]:
                 if _metric_norm(M, j, d0, d1, d2, dim)[0] < sf * h[j]:
                     sel[off[i] + c] = j
-                    gi[off[i] + c] = _gfac(si, h[i], dim, kid)
+                    gi[off[i] + c] = _gfac_h(si, ih, gn, dim, kid)
                     c += 1
                 continue
-            f = _gfac(si, h[i], dim, kid)
+            f = _gfac_h(si, ih, gn, dim, kid)
             sel[off[i] + c] = j
             gi[off[i] + c] = f
             c += 1
@@ -463,6 +472,12 @@ def weak_rates_shaped(x, h, M, w, B, rho, v, p, c, off, cnt, sel, gi, period, ki
     (d = x_i - x_j; _gfac = 0 beyond the support), and Monaghan's Pi_ij with h_ij the mean of
     the kernel lengths along the bond, h_i |d| / s_ij (= h_i for M_i = I)."""
     n, dim = x.shape
+    C = norm(dim, kid)
+    ih = np.empty(n)  # 1/h_j and C/h_j^(d+1), once per particle (``_gfac_h``)
+    gn = np.empty(n)
+    for j in prange(n):
+        ih[j] = 1.0 / h[j]
+        gn[j] = C / _hpow(h[j], dim + 1)
     for i in prange(n):
         m0 = 0.0
         m1 = 0.0
@@ -474,7 +489,7 @@ def weak_rates_shaped(x, h, M, w, B, rho, v, p, c, off, cnt, sel, gi, period, ki
             si, a0, a1, a2 = _metric_norm(M, i, d0, d1, d2, dim)
             sj, b0, b1, b2 = _metric_norm(M, j, d0, d1, d2, dim)
             ci = gi[e]
-            cj = -_gfac(sj, h[j], dim, kid)
+            cj = -_gfac_h(sj, ih[j], gn[j], dim, kid)
             if ci == 0.0 and cj == 0.0:
                 continue
             ww = w[i] * w[j]
