@@ -180,6 +180,11 @@ def pair_offset(x, i, j, period):
     return d0, d1, d2, r2
 
 
+#: rows of a CSR list per block of a kernel that keeps one small work buffer per block
+#: (``longest_row`` long) instead of one array of the whole list per call (fresh pages)
+ROW_BLOCKS = 256
+
+
 @njit(cache=True)
 def longest_row(offsets):
     """max_i (offsets[i+1] - offsets[i]) of a CSR list (0 when it has no rows): the size of a

@@ -26,7 +26,8 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.parallel import threaded
 from hybrid.particles.kernels import dtheta, get_kernel, theta, w as kernel_w
-from hybrid.particles.neighbours import Box, Neighbours, find_neighbours, longest_row, min_image
+from hybrid.particles.neighbours import (ROW_BLOCKS, Box, Neighbours, find_neighbours,
+                                         longest_row, min_image)
 
 METHODS = {"newton": 0, "fixed_point": 1}
 VOLUME_SOURCES = ("geometry", "mass")
@@ -72,7 +73,7 @@ def _solve_h(x, hg, hmax, off, idx, period, kid, support, target, method, tol, m
     """
     n, dim = x.shape
     kmax = longest_row(off)
-    blocks = min(n, 256)
+    blocks = min(n, ROW_BLOCKS)
     # the candidate distances in one small buffer per block of rows (one buffer for all rows
     # is fresh pages at every call, whose page faults cost a large part of the pass)
     for b in prange(blocks):

@@ -81,7 +81,7 @@ from hybrid.io.params import NUMBER, Param, one_of
 from hybrid.parallel import threaded
 from hybrid.particles.kernels import (_fboth, _hpow, _profile, norm, support_factor, theta,
                                      w as kernel_w)
-from hybrid.particles.neighbours import Neighbours, longest_row, pair_offset
+from hybrid.particles.neighbours import ROW_BLOCKS, Neighbours, longest_row, pair_offset
 from hybrid.particles.operators import _Ba, _gfac, _gfac_h, _invert
 from hybrid.physics.euler import cons_to_prim_array
 from hybrid.schemes.particle_base import Geometry
@@ -242,7 +242,7 @@ def _solve_h_shaped(x, M, hg, hmax, off, idx, period, kid, support, target, tol,
     n, dim = x.shape
     C = norm(dim, kid)
     kmax = longest_row(off)
-    blocks = min(n, 256)
+    blocks = min(n, ROW_BLOCKS)
     # the kept distances and indices in one small buffer per block of rows (one buffer for all
     # rows is fresh pages at every call: their page faults cost a third of this pass)
     for b in prange(blocks):
