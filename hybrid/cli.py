@@ -161,8 +161,9 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies")
     v.add_argument("--also", nargs="+", metavar="STUDY", help="add these studies to the quick set "
                    "(.ci/run: the full set's studies behind README figures)")
-    v.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="run the studies in N processes (default 1; .ci/run: 2, one per core)")
+    v.add_argument("--jobs", type=int, metavar="N",
+                   help="run the studies in N processes (default: one per core; .ci/run: 1, so "
+                        "that its longest study has every core's threads)")
     v.set_defaults(func=cmd_validate)
     return ap
 

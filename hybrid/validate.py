@@ -779,11 +779,19 @@ def _signals_stop_validation():
             signal.signal(s, h)
 
 
+def default_jobs() -> int:
+    """Worker processes of ``hybrid validate`` without ``--jobs``: one per core this process
+    may run on (the quick set is a list of independent studies)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def run_validation(quick=False, out_dir="runs/validate", only=None, log=print, also=None,
-                   jobs: int = 1) -> dict:
-    """Run the selected studies (in ``jobs`` worker processes when jobs > 1), evaluate every
-    check they answer, write report.md. SIGINT or SIGTERM ends it at once (KeyboardInterrupt;
-    the workers are terminated; no report is written)."""
+                   jobs: int | None = None) -> dict:
+    """Run the selected studies (in ``jobs`` worker processes when jobs > 1; default: one per
+    core), evaluate every check they answer, write report.md. SIGINT or SIGTERM ends it at
+    once (KeyboardInterrupt; the workers are terminated; no report is written)."""
+    if jobs is None:
+        jobs = default_jobs()
     if not (isinstance(jobs, int) and jobs >= 1):
         from hybrid.errors import CaseError
 

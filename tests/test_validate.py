@@ -63,6 +63,23 @@ def test_ci_runs_every_study_behind_a_readme_figure():
     assert "k.study == \\\"ale_kh_full\\\"" in nb and "assert not failed" in nb
 
 
+def test_jobs_default_to_one_process_per_core_and_ci_runs_one(monkeypatch, tmp_path):
+    """Without --jobs the studies run in one process per core (the quick set in minutes);
+    .ci/run asks for one process, so that its longest study has every core's threads."""
+    import os
+    import shlex
+
+    seen = []
+    monkeypatch.setattr(V, "_run_studies", lambda studies, ctx, log, jobs: seen.append(jobs) or {})
+    main(["validate", "--only", "exact_sedov", "--out", str(tmp_path)])
+    main(["validate", "--only", "exact_sedov", "--jobs", "1", "--out", str(tmp_path)])
+    assert seen == [len(os.sched_getaffinity(0)), 1]
+    root = Path(__file__).resolve().parents[1]
+    line = next(ln for ln in (root / ".ci" / "run").read_text().splitlines()
+                if ln.startswith("hybrid validate"))
+    assert shlex.split(line.split("${")[0])[2:] == ["--jobs", "1"]
+
+
 @pytest.mark.parametrize("op, limit, value, ok", [
     ("<=", 1.0, 1.0, True), ("<=", 1.0, 1.0 + 1e-12, False), (">=", 2.0, 1.9, False),
     ("<", 1.0, 1.0, False), (">", 0.0, 1e-300, True), ("~", (2.0, 0.01), 2.019, True),
@@ -163,7 +180,7 @@ def test_jobs_give_the_same_values_and_figures_as_one_process(tmp_path):
     """--jobs 2 runs each study in a worker: the same values bit for bit, the figures listed
     in the table's order."""
     one = V.run_validation(only=["exact_sedov", "fv_sod", "fv_riemann"], out_dir=tmp_path / "1",
-                           log=lambda m: None)
+                           log=lambda m: None, jobs=1)
     two = V.run_validation(only=["exact_sedov", "fv_sod", "fv_riemann"], out_dir=tmp_path / "2",
                            log=lambda m: None, jobs=2)
     assert two["results"] == one["results"] and two["passed"] and one["passed"]
