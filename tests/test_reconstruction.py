@@ -9,7 +9,8 @@ import skfem
 from scipy.spatial import cKDTree
 
 from hybrid.errors import CaseError
-from hybrid.fluxes.reconstruction import (LIMITERS, build_stencil, face_values, get_limiter,
+from hybrid.fluxes.reconstruction import (LIMITERS, build_stencil, extrapolated_ghost_map,
+                                          face_values, get_limiter,
                                           ghost_points, least_squares_setup, limiter_factors,
                                           ls_gradient, muscl_face_states, reconstruct)
 from hybrid.mesh import from_meshio, from_skfem, line
@@ -56,6 +57,41 @@ def test_ls_gradient_exact_for_linear_fields(kind, q, request):
     assert np.abs(fs.WL - linear(m.faces.x)).max() < 1e-11
     assert np.abs(fs.WR - linear(m.faces.x)).max() < 1e-11
     assert np.abs(fs.WB - linear(m.bx)).max() < 1e-11
+
+
+@pytest.mark.parametrize("kind", ["quad", "right_tri", "tet"])
+def test_extrapolated_ghosts_are_the_linear_field(kind, request):
+    """Ghosts set to W_i + d . G_i by the gradient G_i they enter (``extrapolated_ghost_map``,
+    the nonreflecting outlet's gradient ghosts), on two sides of the domain, reproduce a
+    linear field at the mirror points, also at corner cells with two such faces (quads, tets), from the
+    gradient with the ghosts at W_i: one sparse solve, no iteration. Only cells whose other
+    neighbours barely span the normals keep the one-step extrapolation (none on the
+    structured meshes); the other ghosts keep their values."""
+    from hybrid.fluxes.reconstruction import MAX_GHOST_AMPLIFICATION
+    from hybrid.mesh.builders import structured
+
+    m = (request.getfixturevalue(kind) if kind == "tet" else
+         structured("rectangle", [7, 5], [[0.0, 1.0], [0.0, 0.8]], "quad" if kind == "quad" else "tri"))
+    st = build_stencil(m)
+    W = linear(m.centroids)
+    exact = linear(ghost_points(m))
+    top = m.bx.max(axis=0)
+    faces = np.nonzero((m.bx[:, 0] > top[0] - 1e-12) | (m.bx[:, 1] > top[1] - 1e-12))[0]
+    assert np.bincount(m.bcell[faces]).max() == (1 if kind == "right_tri" else 2)  # quad corner: two
+    Wg = exact.copy()
+    Wg[faces] = W[m.bcell[faces]]
+    G1 = ls_gradient(st, W, Wg)
+    d = st.ghost_x[faces] - m.centroids[m.bcell[faces]]
+    e1 = np.einsum("kvd,kd->kv", G1[m.bcell[faces]], d)
+    R = extrapolated_ghost_map(st, faces)
+    Wg[faces] += R @ e1
+    kept = faces[np.asarray(abs(R).sum(axis=1)).ravel() == 1.0]  # blocks I (R is > 1 elsewhere)
+    assert (kept.size == 0) if kind != "tet" else (kept.size < 0.5 * faces.size)
+    assert abs(R).sum(axis=1).max() <= MAX_GHOST_AMPLIFICATION
+    good = np.setdiff1d(np.arange(m.n_bfaces), kept)
+    assert np.abs(Wg[good] - exact[good]).max() < 1e-11
+    # the one-step extrapolation alone (what the ghosts were before) is not exact
+    assert np.abs(W[m.bcell[faces]] + e1 - exact[faces]).max() > 1e-2
 
 
 def test_ghost_points_are_mirror_images(tri):

@@ -134,6 +134,51 @@ def build_stencil(mesh, weight_power: float = 0.0) -> Stencil:
     )
 
 
+#: largest amplification |(I - S)^-1| of an extrapolated ghost (``extrapolated_ghost_map``):
+#: beyond it the cell's other neighbours barely span the face normal (Cartesian quads: 2,
+#: right triangles: 3.2, a corner triangle 6) and its ghosts take the one-step extrapolation
+MAX_GHOST_AMPLIFICATION = 10.0
+
+
+def extrapolated_ghost_map(st: Stencil, faces: np.ndarray):
+    """The ghosts of boundary ``faces`` that are the linear extrapolation of their cell by the
+    gradient they enter: g_b = W_i + d_b . G_i, with G_i the least-squares gradient whose
+    stencil holds the g_c themselves. Since G_i = G1_i + M_i^-1 sum_c w_c d_c (g_c - W_i),
+    G1_i the gradient with g_c = W_i, the excesses e_b = g_b - W_i solve
+
+        (I - S) e = d . G1,    S_bc = d_b . M_i^-1 w_c d_c   (b, c ghosts of the same cell i),
+
+    exact for linear fields. Returns the sparse (I - S)^-1, one block per cell (1 / (1 - S_bb)
+    for a cell with one such face, 2 on a Cartesian quad); a cell whose block is singular or
+    amplifies more than ``MAX_GHOST_AMPLIFICATION`` keeps e = d . G1 (its block I)."""
+    import scipy.sparse as sp
+
+    faces = np.asarray(faces, dtype=np.int64)
+    ghost_entry = np.empty(st.bcell.shape[0], dtype=np.int64)
+    k = np.nonzero(st.nbr < 0)[0]
+    ghost_entry[-1 - st.nbr[k]] = k
+    cell = st.bcell[faces]
+    order = np.argsort(cell, kind="stable")
+    _, start, count = np.unique(cell[order], return_index=True, return_counts=True)
+    rows, cols, vals = [], [], []
+    for m in np.unique(count):  # the block sizes: 1, and 2-3 at corners
+        blk = order[start[count == m][:, None] + np.arange(m)]          # (blocks, m) faces
+        i = cell[blk[:, 0]]
+        d = st.ghost_x[faces[blk]] - st.centroids[i][:, None, :]       # (blocks, m, dim)
+        wd = st.wd[ghost_entry[faces[blk]]]
+        A = np.eye(m) - np.einsum("rad,rde,rbe->rab", d, st.Minv[i], wd)
+        ok = np.linalg.cond(A) < 1e12
+        R = np.broadcast_to(np.eye(m), A.shape).copy()
+        R[ok] = np.linalg.inv(A[ok])
+        R[np.abs(R).sum(axis=2).max(axis=1) > MAX_GHOST_AMPLIFICATION] = np.eye(m)
+        rows.append(np.repeat(blk, m, axis=1).ravel())
+        cols.append(np.tile(blk, (1, m)).ravel())
+        vals.append(R.ravel())
+    n = faces.size
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(n, n))
+
+
 # --------------------------------------------------------------------------- gradients
 
 @njit(cache=True, inline="always")

@@ -207,6 +207,8 @@ class FiniteVolume(Scheme):
                      and not self.nonreflecting.size else None)
         if order == 2 or self.line is not None:
             self.ls = rec.least_squares_setup(mesh)
+            if self.nonreflecting.size:  # their gradient ghosts (``gradient_ghosts``)
+                self.extrapolation = rec.extrapolated_ghost_map(self.ls, self.nonreflecting)
         self.positive = np.array([0, law.nvar - 1], dtype=np.int64)
         self.zero_gradients = (np.zeros((mesh.n_cells, law.nvar, law.dim)) if order == 1
                                else None)
@@ -284,9 +286,9 @@ class FiniteVolume(Scheme):
     def gradient_ghosts(self, W):
         """The ghost states that the cells' gradients and limiters see: the conditions' outside
         states of the cell values, except on nonreflecting faces, where the ghost is the
-        inside cell's value extrapolated linearly to the ghost point, W_i + d . grad W_i
-        (grad W_i: the least-squares gradient with the ghost W_i itself), so that the
-        outgoing waves reach the face with their slope."""
+        inside cell's value extrapolated linearly to the ghost point, W_i + d . grad W_i, by
+        the least-squares gradient that this ghost enters (``extrapolated_ghost_map``), so
+        that the outgoing waves reach the face with their slope."""
         bc = self.mesh.bcell
         Wg = np.empty((bc.shape[0], W.shape[1]))
         ghost_states(W[bc], self.mesh.bA, self.btype, self.W_inflow, self.params[0], Wg)
@@ -295,7 +297,7 @@ class FiniteVolume(Scheme):
             Wg[nr] = W[bc[nr]]
             G1 = rec.ls_gradient(self.ls, W, Wg)
             d = self.ls.ghost_x[nr] - self.mesh.centroids[bc[nr]]
-            Wg[nr] = W[bc[nr]] + np.einsum("kvd,kd->kv", G1[bc[nr]], d)
+            Wg[nr] = W[bc[nr]] + self.extrapolation @ np.einsum("kvd,kd->kv", G1[bc[nr]], d)
         return Wg
 
     def set_incoming_waves(self, W, G):
