@@ -438,6 +438,7 @@ def _hybrid(ctx):
         out[f"free_stream_{dim}d"] = H.free_stream(dim)["max_deviation"]
     out["free_stream_2d_perturbed"] = H.free_stream(2, 0.2, steps=1000,
                                                     limiter="barth_jespersen")["max_deviation"]
+    out["free_stream_2d_perturbed_mc"] = H.free_stream(2, 0.2, steps=1000)["max_deviation"]
     fv_raw, sph_raw = H.pure_cases(H._raw("sod_hybrid"))
     runs = [run_case(H._raw("sod_hybrid"), write=False), run_case(fv_raw, write=False),
             run_case(sph_raw, write=False)]
@@ -707,6 +708,8 @@ CHECKS: tuple[Check, ...] = (
             f"free_stream_{d}d", "<=", 1e-10, E + "a uniform flow stays uniform") for d in (1, 2)),
     Check(HYB, "Free stream 2D, particles perturbed by 0.2 spacings, Barth-Jespersen, 1000 steps: max deviation", "hybrid",
           "free_stream_2d_perturbed", "<=", 1e-10, E + "a uniform flow stays uniform"),
+    Check(HYB, "same, MC (the shipped particle limiter): max deviation", "hybrid",
+          "free_stream_2d_perturbed_mc", "<=", 1e-10, E + "a uniform flow stays uniform"),
     Check(HYB, "Sedov from a particle core into triangles (sedov_hybrid_2d), t = 1: abs(front radius / Sedov-Taylor - 1)",
           "hybrid_sedov", "front_error_abs", "<=", 0.02, T + "within 2% (Kamm & Timmes's alpha)"),
     Check(HYB, "same: angular variation of the front radius (16 sectors, max - min over the mean)",

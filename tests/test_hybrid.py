@@ -53,14 +53,16 @@ def test_periodic_hybrid_conserves_to_round_off(dim):
     assert r["max_drift"] <= 1e-12, r
 
 
-@pytest.mark.parametrize("dim, perturbation, steps", [(1, 0.0, 1000), (2, 0.0, 1000), (2, 0.2, 1000)])
-def test_free_stream_stays_uniform_across_the_interface(dim, perturbation, steps):
+@pytest.mark.parametrize("dim, perturbation, limiter", [(1, 0.0, None), (2, 0.0, None),
+                                                        (2, 0.2, "barth_jespersen"), (2, 0.2, "mc")])
+def test_free_stream_stays_uniform_across_the_interface(dim, perturbation, limiter):
     """A uniform flow through the interfaces stays uniform: deviation <= 1e-10 after 1000
     steps (1D; 2D triangles and a particle lattice; 2D with a 20% perturbed particle cloud,
-    Barth-Jespersen limiter). With MC on the perturbed cloud it grows from round-off (6.9e-6
-    after 1000 steps): not covered."""
-    r = H.free_stream(dim, perturbation, steps=steps,
-                      limiter="barth_jespersen" if perturbation else None)
+    Barth-Jespersen and MC limiters). With MC the buffers' ends of the coupling pairs had
+    been limited a second time along the pair: the round-off grew 2% a step (1e-5 after
+    1000 steps)."""
+    steps = 1000
+    r = H.free_stream(dim, perturbation, steps=steps, limiter=limiter)
     assert r["steps"] == steps
     assert r["max_deviation"] <= 1e-10, r
 

@@ -334,7 +334,9 @@ class CouplingLayer:
 
     def exchange(self, cfg, W_all, grad, gc, v0_all, dU):
         """The fluxes of the coupling pairs: the states W_L, W_R of the particles'
-        reconstruction along pair k (its closed vector), then per split pair (k, c)
+        reconstruction along pair k (its closed vector; a buffer's end extrapolated by its cell's limited
+        gradient as it is: limited once more along the pair, the round-off of a perturbed
+        cloud in a free stream grew 2% a step), then per split pair (k, c)
         G_kc = |A_kc| g(n_kc, W_L, W_R; s_k): the fluid end loses sum_c G_kc (dU), cell c
         gains G_kc (kept for ``receipts_to_cells``)."""
         from hybrid.pairs.flux import pair_fluxes
@@ -347,8 +349,12 @@ class CouplingLayer:
             self._receipts = None
             return
         WL, WR, s = np.empty((K, nvar)), np.empty((K, nvar)), np.empty(K)
+        along = np.ones(W_all.shape[0], dtype=np.bool_)
+        if self.G_cells is not None and self.reconstruct:
+            along[self.coupled_rows(self.view(cfg))] = False  # the cells' own reconstruction
         pair_states(cp["i"], cp["j"], cp["dx"], cp["A_closed"], W_all, grad, gc, P.centroid,
-                    v0_all, P.lim, P.order, WL, WR, s, P.characteristic, P.params, P.positive)
+                    v0_all, P.lim, P.order, WL, WR, s, P.characteristic, P.params, P.positive,
+                    along)
         lp = cp["live_pair"]
         G = np.empty((lp.size, nvar))
         pair_fluxes(P.flux_name, cp["A_live"], s[lp], WL[lp], WR[lp], P.params, G)

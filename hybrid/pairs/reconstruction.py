@@ -103,16 +103,17 @@ def from_characteristic(wq, n, rho, c, out):
 
 
 @njit(cache=True, inline="always")
-def limit_characteristic(kind, qd, qi, qj, n, rho, c, cd, ci, cj):
+def limit_characteristic(kind_i, kind_j, qd, qi, qj, n, rho, c, cd, ci, cj):
     """qi, qj <- phi(Delta, g) g / 2 on the characteristic components along n (linearised about
     rho, c) of the pair difference Delta = qd and of the doubled increments g = qi (from
-    end i) and qj (from end j, both along x_j - x_i), back in primitive variables: the sides
-    are then W_i + qi and W_j - qj. cd, ci, cj: scratch of nvar + 1 entries."""
+    end i, limiter ``kind_i``) and qj (from end j, ``kind_j``; both along x_j - x_i), back in
+    primitive variables: the sides are then W_i + qi and W_j - qj. cd, ci, cj: scratch of
+    nvar + 1 entries."""
     to_characteristic(qd, n, rho, c, cd)
     to_characteristic(qi, n, rho, c, ci)
     to_characteristic(qj, n, rho, c, cj)
     for k in range(cd.shape[0]):
-        ci[k] = 0.5 * limited_increment(kind, cd[k], ci[k], 0.0)
-        cj[k] = 0.5 * limited_increment(kind, cd[k], cj[k], 0.0)
+        ci[k] = 0.5 * limited_increment(kind_i, cd[k], ci[k], 0.0)
+        cj[k] = 0.5 * limited_increment(kind_j, cd[k], cj[k], 0.0)
     from_characteristic(ci, n, rho, c, qi)
     from_characteristic(cj, n, rho, c, qj)

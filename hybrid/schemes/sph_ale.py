@@ -134,6 +134,7 @@ PAIR_LIMITERS = ("minmod", "van_leer", "mc", "none")
 #: particle-wise limiters: one limited gradient per particle, unlimited along the pairs
 PARTICLE_LIMITERS = ("barth_jespersen",)
 BARTH_JESPERSEN = PHI_ORDER.index("barth_jespersen")
+NO_LIMITER = PHI_ORDER.index("none")
 LIMITERS = tuple(PAIR_LIMITERS) + PARTICLE_LIMITERS
 
 
@@ -142,13 +143,14 @@ LIMITERS = tuple(PAIR_LIMITERS) + PARTICLE_LIMITERS
 
 
 @njit(cache=True, inline="always")
-def _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim, characteristic, params,
+def _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim, lim_j, characteristic, params,
                 positive, qd, qi, qj, cd, ci, cj, WL, WR):
     """WL, WR <- the second-order states of pair (i, j) at d = x_i - x_j (zero-padded to 3
     components), normal nv: the doubled increments along d_ij = -d of each end,
     g_i = -2 grad W_i . (d/2 + c_i) and g_j = -2 grad W_j . (d/2 - c_j) (gc = 2 grad W . c
-    if ``centroid``), limited along the pair (``hybrid.pairs.reconstruction.limited_value``,
-    or ``limit_characteristic`` if ``characteristic``), then the positivity fallback.
+    if ``centroid``), limited along the pair (limiter ``lim`` at i, ``lim_j`` at j;
+    ``hybrid.pairs.reconstruction.limited_value``, or ``limit_characteristic`` if
+    ``characteristic``), then the positivity fallback.
     Scratch: qd, qi, qj of nvar and cd, ci, cj of nvar + 1 entries (separate arguments: a
     tuple of arrays unpacked per pair costs reference counts). Returns the number of sides
     that fell back."""
@@ -173,10 +175,10 @@ def _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim, characteristic
             qj[v] = gj
         else:
             WL[v] = limited_value(W[i, v], dlt, gi, lim)
-            WR[v] = limited_value(W[j, v], -dlt, -gj, lim)
+            WR[v] = limited_value(W[j, v], -dlt, -gj, lim_j)
     if characteristic:
         rho_m, c_m = pair_mean_sound(W, i, j, params)
-        limit_characteristic(lim, qd, qi, qj, nv, rho_m, c_m, cd, ci, cj)
+        limit_characteristic(lim, lim_j, qd, qi, qj, nv, rho_m, c_m, cd, ci, cj)
         for v in range(nvar):
             WL[v] = W[i, v] + qi[v]
             WR[v] = W[j, v] - qj[v]
@@ -185,11 +187,14 @@ def _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim, characteristic
 
 @threaded(cache=True)
 def pair_states(pi, pj, dx, A, W, grad, gc, centroid, v0, lim, order, WL, WR, s,
-                characteristic, params, positive):
+                characteristic, params, positive, along):
     """Interface states W_L, W_R (npairs, nvar) and normal speeds s (npairs,) of every pair.
 
     s = (v0_i + v0_j)/2 . A/|A|; order 2: ``_pair_sides`` with d = dx (the reference of the
-    fused exchange, pair by pair into arrays). Returns the number of sides that fell back.
+    fused exchange, pair by pair into arrays), the end k limited along the pair with ``lim``
+    if along[k], else extrapolated by its gradient as it is (``none``: a buffer of the
+    coupling layer, whose gradient is its cell's limited one). Returns the number of sides
+    that fell back.
     """
     npairs, dim = dx.shape
     nvar = W.shape[1]
@@ -218,7 +223,8 @@ def pair_states(pi, pj, dx, A, W, grad, gc, centroid, v0, lim, order, WL, WR, s,
         c = np.empty((3, nvar + 1))
         wl = np.empty(nvar)
         wr = np.empty(nvar)
-        nfall += _pair_sides(W, grad, gc, i, j, d[0], d[1], d[2], nv, centroid, lim,
+        nfall += _pair_sides(W, grad, gc, i, j, d[0], d[1], d[2], nv, centroid,
+                             lim if along[i] else NO_LIMITER, lim if along[j] else NO_LIMITER,
                              characteristic and area2 > 0.0, params, positive,
                              q[0], q[1], q[2], c[0], c[1], c[2], wl, wr)
         for v in range(nvar):
@@ -501,7 +507,7 @@ def _exchange(args):
                         WL[v] = W[i, v]
                         WR[v] = W[j, v]
                 else:
-                    nf += _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim,
+                    nf += _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim, lim,
                                       characteristic, params, positive, qd, qi, qj, cd, ci, cj,
                                       WL, WR)
                 FLUX(nv, WL, WR, sv, params, F)  # noqa: F821 (a global of each compiled copy)
@@ -1379,7 +1385,7 @@ class SPHALE(ParticleScheme):
         WL, WR, s = np.empty((npairs, nvar)), np.empty((npairs, nvar)), np.empty(npairs)
         pair_states(i, j, dx, ps.A, W_all, grad, self._centroid_terms(cfg, grad, nvar),
                     self.centroid, v0_all, self.lim, self.order, WL, WR, s, self.characteristic,
-                    self.params, self.positive)
+                    self.params, self.positive, np.ones(cfg.n_all, dtype=np.bool_))
         dU = np.zeros((cfg.n_all, nvar))
         accumulate_pair_fluxes(self.flux_name, ps, s, WL, WR, self.params, dU)
         n = cfg.n
