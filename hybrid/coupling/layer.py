@@ -334,9 +334,9 @@ class CouplingLayer:
 
     def exchange(self, cfg, W_all, grad, gc, v0_all, dU):
         """The fluxes of the coupling pairs: the states W_L, W_R of the particles'
-        reconstruction along pair k (its closed vector; a buffer's end extrapolated by its cell's limited
-        gradient as it is: limited once more along the pair, the round-off of a perturbed
-        cloud in a free stream grew 2% a step), then per split pair (k, c)
+        reconstruction along pair k (its closed vector; a buffer's end extrapolated by its
+        cell's limited gradient as it is: limited once more along the pair, the round-off of
+        a perturbed cloud in a free stream grew 2% a step), then per split pair (k, c)
         G_kc = |A_kc| g(n_kc, W_L, W_R; s_k): the fluid end loses sum_c G_kc (dU), cell c
         gains G_kc (kept for ``receipts_to_cells``)."""
         from hybrid.pairs.flux import pair_fluxes

@@ -143,12 +143,12 @@ LIMITERS = tuple(PAIR_LIMITERS) + PARTICLE_LIMITERS
 
 
 @njit(cache=True, inline="always")
-def _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim, lim_j, characteristic, params,
-                positive, qd, qi, qj, cd, ci, cj, WL, WR):
+def _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim_i, lim_j, characteristic,
+                params, positive, qd, qi, qj, cd, ci, cj, WL, WR):
     """WL, WR <- the second-order states of pair (i, j) at d = x_i - x_j (zero-padded to 3
     components), normal nv: the doubled increments along d_ij = -d of each end,
     g_i = -2 grad W_i . (d/2 + c_i) and g_j = -2 grad W_j . (d/2 - c_j) (gc = 2 grad W . c
-    if ``centroid``), limited along the pair (limiter ``lim`` at i, ``lim_j`` at j;
+    if ``centroid``), limited along the pair (limiter ``lim_i`` at i, ``lim_j`` at j;
     ``hybrid.pairs.reconstruction.limited_value``, or ``limit_characteristic`` if
     ``characteristic``), then the positivity fallback.
     Scratch: qd, qi, qj of nvar and cd, ci, cj of nvar + 1 entries (separate arguments: a
@@ -174,11 +174,11 @@ def _pair_sides(W, grad, gc, i, j, d0, d1, d2, nv, centroid, lim, lim_j, charact
             qi[v] = gi
             qj[v] = gj
         else:
-            WL[v] = limited_value(W[i, v], dlt, gi, lim)
+            WL[v] = limited_value(W[i, v], dlt, gi, lim_i)
             WR[v] = limited_value(W[j, v], -dlt, -gj, lim_j)
     if characteristic:
         rho_m, c_m = pair_mean_sound(W, i, j, params)
-        limit_characteristic(lim, lim_j, qd, qi, qj, nv, rho_m, c_m, cd, ci, cj)
+        limit_characteristic(lim_i, lim_j, qd, qi, qj, nv, rho_m, c_m, cd, ci, cj)
         for v in range(nvar):
             WL[v] = W[i, v] + qi[v]
             WR[v] = W[j, v] - qj[v]
