@@ -227,7 +227,7 @@ def test_shaped_rates_match_dense_reference(renormalize):
 
     dU = np.empty((n, 4))
     weak_rates_shaped(x, h, M, w, ops.B, rho, v, p, c, nb.offsets, ops.cnt, ops.sel, ops.gi, nb.period,
-                      KERNEL.kid, ALPHA, BETA, EPS, dU)
+                      KERNEL.kid, ALPHA, BETA, EPS, dU, ops.pair, ops.mirror)
     B = ops.B
     ww = (w[:, None] * w[None, :])[..., None]
     P = ww * np.einsum("iab,ijb->ija", B, aij)
@@ -257,7 +257,7 @@ def test_shaped_rates_match_dense_reference(renormalize):
     geo = ShapedGeometry(x, h, w, nb, I, np.ones(n), np.ones(n))
     ops = ShapedOperators(geo, w, v, I.copy(), np.ones(n), KERNEL.kid, renormalize)
     weak_rates_shaped(x, h, I, w, ops.B, rho, v, p, c, nb.offsets, ops.cnt, ops.sel, ops.gi, nb.period,
-                      KERNEL.kid, ALPHA, BETA, EPS, dU)
+                      KERNEL.kid, ALPHA, BETA, EPS, dU, ops.pair, ops.mirror)
     iso = ParticleOperators(x, w, h, nb, KERNEL, renormalize=renormalize)
     ref = np.empty_like(dU)
     weak_rates(x, h, w, iso.B, rho, v, p, c, nb.offsets, nb.index, nb.period, KERNEL.kid,

@@ -465,12 +465,18 @@ def _finish_operators(Gv, B, F, moving, L, div, dF):
 
 @threaded(cache=True)
 def weak_rates_shaped(x, h, M, w, B, rho, v, p, c, off, cnt, sel, gi, period, kid, alpha, beta,
-                      eps, dU):
+                      eps, dU, pair, mirror):
     """``weak_rates`` with the shaped kernels over the true neighbours sel[off[i]:off[i] +
     cnt[i]] (``shaped_moments``, with gi = _gfac(s_ij, h_i) in the same slots):
     a_ij = _gfac(s_ij, h_i) M_i d, a_ji = -_gfac(s_ji, h_j) M_j d
     (d = x_i - x_j; _gfac = 0 beyond the support), and Monaghan's Pi_ij with h_ij the mean of
-    the kernel lengths along the bond, h_i |d| / s_ij (= h_i for M_i = I)."""
+    the kernel lengths along the bond, h_i |d| / s_ij (= h_i for M_i = I).
+
+    Each pair term is computed once: the one seen from j is its exact negative, so the first
+    pass computes it in the row of the lower index only, into pair[e] (4 work slots per
+    neighbour slot), and finds mirror[e], the slot of i in the row of j (-1 if j does not list
+    i: then row i computes its own); the second pass sums each row in its order, so dU is
+    bitwise the one of a gather that computes every term twice."""
     n, dim = x.shape
     C = norm(dim, kid)
     ih = np.empty(n)  # 1/h_j and C/h_j^(d+1), once per particle (``_gfac_h``)
@@ -479,41 +485,63 @@ def weak_rates_shaped(x, h, M, w, B, rho, v, p, c, off, cnt, sel, gi, period, ki
         ih[j] = 1.0 / h[j]
         gn[j] = C / _hpow(h[j], dim + 1)
     for i in prange(n):
-        m0 = 0.0
-        m1 = 0.0
-        m2 = 0.0
-        en = 0.0
         for e in range(off[i], off[i] + cnt[i]):
             j = sel[e]
+            if j < i:  # computed in row j, if row j lists i
+                t = -1
+                for f in range(off[j], off[j] + cnt[j]):
+                    if sel[f] == i:
+                        t = f
+                        break
+                mirror[e] = t
+                if t >= 0:
+                    continue
             d0, d1, d2, r2 = pair_offset(x, i, j, period)
             si, a0, a1, a2 = _metric_norm(M, i, d0, d1, d2, dim)
             sj, b0, b1, b2 = _metric_norm(M, j, d0, d1, d2, dim)
             ci = gi[e]
             cj = -_gfac_h(sj, ih[j], gn[j], dim, kid)
-            if ci == 0.0 and cj == 0.0:
-                continue
-            ww = w[i] * w[j]
-            P0, P1, P2 = _Ba(B, i, ww * ci, a0, a1, a2, dim)
-            Q0, Q1, Q2 = _Ba(B, j, ww * cj, b0, b1, b2, dim)
-            g0, g1, g2, ge = _pressure_pair(p, v, i, j, P0, P1, P2, Q0, Q1, Q2, dim)
-            vr = (v[i, 0] - v[j, 0]) * d0
-            if dim > 1:
-                vr += (v[i, 1] - v[j, 1]) * d1
-            if dim > 2:
-                vr += (v[i, 2] - v[j, 2]) * d2
-            if vr < 0.0:
-                r = np.sqrt(r2)
-                hi_ = h[i] * r / si if si > 0.0 else h[i]
-                hj_ = h[j] * r / sj if sj > 0.0 else h[j]
-                hij = 0.5 * (hi_ + hj_)
-                mu = hij * vr / (r2 + eps * hij * hij)
-                Pi = mu * (beta * mu - alpha * 0.5 * (c[i] + c[j])) / (0.5 * (rho[i] + rho[j]))
-                g0, g1, g2, ge = _viscous_pair(Pi, rho, v, i, j, P0, P1, P2, Q0, Q1, Q2, dim,
-                                               g0, g1, g2, ge)
-            m0 -= g0
-            m1 -= g1
-            m2 -= g2
-            en -= ge
+            g0 = g1 = g2 = ge = 0.0
+            if ci != 0.0 or cj != 0.0:
+                ww = w[i] * w[j]
+                P0, P1, P2 = _Ba(B, i, ww * ci, a0, a1, a2, dim)
+                Q0, Q1, Q2 = _Ba(B, j, ww * cj, b0, b1, b2, dim)
+                g0, g1, g2, ge = _pressure_pair(p, v, i, j, P0, P1, P2, Q0, Q1, Q2, dim)
+                vr = (v[i, 0] - v[j, 0]) * d0
+                if dim > 1:
+                    vr += (v[i, 1] - v[j, 1]) * d1
+                if dim > 2:
+                    vr += (v[i, 2] - v[j, 2]) * d2
+                if vr < 0.0:
+                    r = np.sqrt(r2)
+                    hi_ = h[i] * r / si if si > 0.0 else h[i]
+                    hj_ = h[j] * r / sj if sj > 0.0 else h[j]
+                    hij = 0.5 * (hi_ + hj_)
+                    mu = hij * vr / (r2 + eps * hij * hij)
+                    Pi = mu * (beta * mu - alpha * 0.5 * (c[i] + c[j])) / (0.5 * (rho[i] + rho[j]))
+                    g0, g1, g2, ge = _viscous_pair(Pi, rho, v, i, j, P0, P1, P2, Q0, Q1, Q2,
+                                                   dim, g0, g1, g2, ge)
+            pair[e, 0] = g0
+            pair[e, 1] = g1
+            pair[e, 2] = g2
+            pair[e, 3] = ge
+    for i in prange(n):
+        m0 = 0.0
+        m1 = 0.0
+        m2 = 0.0
+        en = 0.0
+        for e in range(off[i], off[i] + cnt[i]):
+            if sel[e] < i and mirror[e] >= 0:  # m - g_ij = m + g_ji exactly
+                t = mirror[e]
+                m0 += pair[t, 0]
+                m1 += pair[t, 1]
+                m2 += pair[t, 2]
+                en += pair[t, 3]
+            else:
+                m0 -= pair[e, 0]
+                m1 -= pair[e, 1]
+                m2 -= pair[e, 2]
+                en -= pair[e, 3]
         _store_rates(dU, i, m0, m1, m2, en, dim)
 
 
@@ -606,6 +634,8 @@ class ShapedOperators:
         self.sel = np.empty(nb.index.shape[0], dtype=np.int64)
         self.gi = np.empty(nb.index.shape[0])
         self.cnt = np.empty(n, dtype=np.int64)
+        self.pair = np.empty((nb.index.shape[0], 4))  # ``weak_rates_shaped``'s work slots
+        self.mirror = np.empty(nb.index.shape[0], dtype=np.int64)
         E = np.empty((n, dim, dim))
         Gv = np.empty((n, dim, dim))
         shaped_moments(geo.x, geo.h, geo.M, w, v, nb.offsets, nb.index, nb.period, kid,
@@ -846,7 +876,7 @@ class WeakFormSPH(LagrangianSPH):
             ops = self.particle_operators(d)
             weak_rates_shaped(geo.x, geo.h, geo.M, d.w, ops.B, d.rho, v, p, d.c, nb.offsets,
                               ops.cnt, ops.sel, ops.gi, nb.period, self.kernel.kid, self.alpha,
-                              self.beta, self.eps, dU)
+                              self.beta, self.eps, dU, ops.pair, ops.mirror)
         else:
             B = self.particle_operators(d).B if self.renormalize else self._eye
             weak_rates(geo.x, geo.h, d.w, B, d.rho, v, p, d.c, nb.offsets, nb.index, nb.period,
