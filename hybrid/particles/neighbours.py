@@ -37,6 +37,7 @@ from numba import njit, prange
 from hybrid.errors import CaseError
 from hybrid.parallel import threaded
 from hybrid.particles.kernels import _fvalue, _kscale
+from hybrid.rowloads import row3
 
 GATHER = 0
 SYMMETRIC = 1
@@ -165,17 +166,21 @@ def _mi(d, L):
 @njit(cache=True, inline="always")
 def pair_offset(x, i, j, period):
     """(d_0, d_1, d_2, r^2), d = x_i - x_j (minimum image, as ``min_image``), padded with
-    zeros to 3 components; scalars, so that the pair loops keep them in registers."""
+    zeros to 3 components; scalars, so that the pair loops keep them in registers. Every
+    array element is read before the first branch (``hybrid.rowloads``)."""
     dim = x.shape[1]
-    d0 = _mi(x[i, 0] - x[j, 0], period[0])
+    xi0, xi1, xi2 = row3(x, i)
+    xj0, xj1, xj2 = row3(x, j)
+    L0, L1, L2 = period[0], period[min(dim - 1, 1)], period[min(dim - 1, 2)]
+    d0 = _mi(xi0 - xj0, L0)
     d1 = 0.0
     d2 = 0.0
     r2 = d0 * d0
     if dim > 1:
-        d1 = _mi(x[i, 1] - x[j, 1], period[1])
+        d1 = _mi(xi1 - xj1, L1)
         r2 += d1 * d1
     if dim > 2:
-        d2 = _mi(x[i, 2] - x[j, 2], period[2])
+        d2 = _mi(xi2 - xj2, L2)
         r2 += d2 * d2
     return d0, d1, d2, r2
 
@@ -405,10 +410,7 @@ def _filter_candidates(x, R, coff, cidx, period, mode, fill, offsets, counts, in
             pos = offsets[i]
         for e in range(coff[i], coff[i + 1]):
             j = cidx[e]
-            r2 = 0.0
-            for a in range(dim):
-                d = min_image(x[i, a] - x[j, a], period[a])
-                r2 += d * d
+            r2 = pair_offset(x, i, j, period)[3]
             Rij = R[i]
             if mode == SYMMETRIC and R[j] > Rij:
                 Rij = R[j]
@@ -454,11 +456,12 @@ def _fill_upper(x, offsets, index, period, poff, pi, pj, dx, r):
         for e in range(offsets[i], offsets[i + 1]):
             j = index[e]
             if j > i:
-                r2 = 0.0
-                for a in range(dim):
-                    d = min_image(x[i, a] - x[j, a], period[a])
-                    dx[p, a] = d
-                    r2 += d * d
+                d0, d1, d2, r2 = pair_offset(x, i, j, period)
+                dx[p, 0] = d0
+                if dim > 1:
+                    dx[p, 1] = d1
+                if dim > 2:
+                    dx[p, 2] = d2
                 pi[p] = i
                 pj[p] = j
                 r[p] = np.sqrt(r2)

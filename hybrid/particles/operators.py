@@ -56,6 +56,7 @@ from hybrid.pairs import PairSet
 from hybrid.parallel import threaded
 from hybrid.particles.kernels import _fprime, dw, get_kernel, w as kernel_w
 from hybrid.particles.neighbours import Neighbours, min_image, pair_offset
+from hybrid.rowloads import block3
 
 
 # ---------------------------------------------------------------------------------------
@@ -213,16 +214,17 @@ def _D(x, h, w, off, idx, period, kid, B, f, out):
 @njit(cache=True, inline="always")
 def _Ba(B, i, c, d0, d1, d2, dim):
     """B_i (c d) as a 3-tuple (zeros beyond dim)."""
-    b0 = c * (B[i, 0, 0] * d0)
+    B00, B01, B02, B10, B11, B12, B20, B21, B22 = block3(B, i)  # (``hybrid.rowloads``)
+    b0 = c * (B00 * d0)
     b1 = 0.0
     b2 = 0.0
     if dim == 2:
-        b0 = c * (B[i, 0, 0] * d0 + B[i, 0, 1] * d1)
-        b1 = c * (B[i, 1, 0] * d0 + B[i, 1, 1] * d1)
+        b0 = c * (B00 * d0 + B01 * d1)
+        b1 = c * (B10 * d0 + B11 * d1)
     elif dim == 3:
-        b0 = c * (B[i, 0, 0] * d0 + B[i, 0, 1] * d1 + B[i, 0, 2] * d2)
-        b1 = c * (B[i, 1, 0] * d0 + B[i, 1, 1] * d1 + B[i, 1, 2] * d2)
-        b2 = c * (B[i, 2, 0] * d0 + B[i, 2, 1] * d1 + B[i, 2, 2] * d2)
+        b0 = c * (B00 * d0 + B01 * d1 + B02 * d2)
+        b1 = c * (B10 * d0 + B11 * d1 + B12 * d2)
+        b2 = c * (B20 * d0 + B21 * d1 + B22 * d2)
     return b0, b1, b2
 
 

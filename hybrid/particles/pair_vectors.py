@@ -20,6 +20,7 @@ from numba import njit, prange
 from hybrid.parallel import threaded
 from hybrid.particles.kernels import _fprime, _kscale, dw
 from hybrid.particles.neighbours import pair_offset
+from hybrid.rowloads import block3, row3
 
 
 @threaded(cache=True)
@@ -52,47 +53,57 @@ def pair_area_vectors(h, w, dx, r, pi, pj, kid, B, renormalize, A):
 def _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, r, ihi, sci):
     """(A0, A1, A2) = w_i w_j (B_i a_ij - B_j a_ji) for the pair (i, j) at d = x_i - x_j,
     r = |d| (padded with zeros to 3 components); ihi = 1/h_i and sci = _kscale(h_i, ., 1)
-    are the row's constants."""
+    are the row's constants. B holds every particle's matrix (I unless ``renormalize``);
+    every array element is read before the first branch (``hybrid.rowloads``)."""
+    hi = h[i]
+    hj = h[j]
+    ww = w[i] * w[j]
+    Bi00, Bi01, Bi02, Bi10, Bi11, Bi12, Bi20, Bi21, Bi22 = block3(B, i)
+    Bj00, Bj01, Bj02, Bj10, Bj11, Bj12, Bj20, Bj21, Bj22 = block3(B, j)
     ci = 0.0
     cj = 0.0
     if r > 0.0:
         ci = sci * _fprime(r * ihi, dim, kid) / r
-        if h[j] == h[i]:
+        if hj == hi:
             cj = -ci
         else:
-            cj = -_kscale(h[j], dim, kid, 1) * _fprime(r / h[j], dim, kid) / r
-    ww = w[i] * w[j]
+            cj = -_kscale(hj, dim, kid, 1) * _fprime(r / hj, dim, kid) / r
     if not renormalize:
         f = ww * (ci - cj)
         return f * d0, f * d1, f * d2
     if dim == 1:
-        return ww * (B[i, 0, 0] * ci - B[j, 0, 0] * cj) * d0, 0.0, 0.0
+        return ww * (Bi00 * ci - Bj00 * cj) * d0, 0.0, 0.0
     if dim == 2:
-        A0 = ((B[i, 0, 0] * ci - B[j, 0, 0] * cj) * d0 + (B[i, 0, 1] * ci - B[j, 0, 1] * cj) * d1)
-        A1 = ((B[i, 1, 0] * ci - B[j, 1, 0] * cj) * d0 + (B[i, 1, 1] * ci - B[j, 1, 1] * cj) * d1)
+        A0 = ((Bi00 * ci - Bj00 * cj) * d0 + (Bi01 * ci - Bj01 * cj) * d1)
+        A1 = ((Bi10 * ci - Bj10 * cj) * d0 + (Bi11 * ci - Bj11 * cj) * d1)
         return ww * A0, ww * A1, 0.0
-    A0 = ((B[i, 0, 0] * ci - B[j, 0, 0] * cj) * d0 + (B[i, 0, 1] * ci - B[j, 0, 1] * cj) * d1
-          + (B[i, 0, 2] * ci - B[j, 0, 2] * cj) * d2)
-    A1 = ((B[i, 1, 0] * ci - B[j, 1, 0] * cj) * d0 + (B[i, 1, 1] * ci - B[j, 1, 1] * cj) * d1
-          + (B[i, 1, 2] * ci - B[j, 1, 2] * cj) * d2)
-    A2 = ((B[i, 2, 0] * ci - B[j, 2, 0] * cj) * d0 + (B[i, 2, 1] * ci - B[j, 2, 1] * cj) * d1
-          + (B[i, 2, 2] * ci - B[j, 2, 2] * cj) * d2)
+    A0 = ((Bi00 * ci - Bj00 * cj) * d0 + (Bi01 * ci - Bj01 * cj) * d1
+          + (Bi02 * ci - Bj02 * cj) * d2)
+    A1 = ((Bi10 * ci - Bj10 * cj) * d0 + (Bi11 * ci - Bj11 * cj) * d1
+          + (Bi12 * ci - Bj12 * cj) * d2)
+    A2 = ((Bi20 * ci - Bj20 * cj) * d0 + (Bi21 * ci - Bj21 * cj) * d1
+          + (Bi22 * ci - Bj22 * cj) * d2)
     return ww * A0, ww * A1, ww * A2
 
 
 @njit(cache=True, inline="always")
 def pair_area(x, h, w, i, j, period, dim, kid, B, renormalize, mu, corrected, ihi, sci):
     """(d0, d1, d2, A0, A1, A2): d = x_i - x_j (minimum image) and the pair vector A_ij of
-    ``_area``, plus the closure |A_ij| (mu_i - mu_j) if ``corrected``."""
+    ``_area``, plus the closure |A_ij| (mu_i - mu_j) if ``corrected`` (else mu may be a
+    single row: its row 0 is read and discarded, no read in a branch, ``hybrid.rowloads``)."""
+    # row 0 unless corrected; a product, not ``i if corrected else 0``: in a parfor the
+    # prange index is unsigned, and unsigned | signed unify to float64
+    mi0, mi1, mi2 = row3(mu, i * corrected)
+    mj0, mj1, mj2 = row3(mu, j * corrected)
     d0, d1, d2, r2 = pair_offset(x, i, j, period)
     A0, A1, A2 = _area(h, w, i, j, dim, kid, B, renormalize, d0, d1, d2, np.sqrt(r2), ihi, sci)
     if corrected:
         ar = np.sqrt(A0 * A0 + A1 * A1 + A2 * A2)
-        A0 += ar * (mu[i, 0] - mu[j, 0])
+        A0 += ar * (mi0 - mj0)
         if dim > 1:
-            A1 += ar * (mu[i, 1] - mu[j, 1])
+            A1 += ar * (mi1 - mj1)
         if dim > 2:
-            A2 += ar * (mu[i, 2] - mu[j, 2])
+            A2 += ar * (mi2 - mj2)
     return d0, d1, d2, A0, A1, A2
 
 

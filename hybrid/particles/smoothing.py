@@ -27,7 +27,7 @@ from hybrid.errors import CaseError
 from hybrid.parallel import threaded
 from hybrid.particles.kernels import dtheta, get_kernel, theta, w as kernel_w
 from hybrid.particles.neighbours import (ROW_BLOCKS, Box, Neighbours, find_neighbours,
-                                         longest_row, min_image)
+                                         longest_row, pair_offset)
 
 METHODS = {"newton": 0, "fixed_point": 1}
 VOLUME_SOURCES = ("geometry", "mass")
@@ -41,12 +41,7 @@ def _kernel_sum(x, h, off, idx, period, kid, out):
     for i in prange(n):
         s = kernel_w(0.0, h[i], dim, kid)
         for e in range(off[i], off[i + 1]):
-            j = idx[e]
-            r2 = 0.0
-            for a in range(dim):
-                d = min_image(x[i, a] - x[j, a], period[a])
-                r2 += d * d
-            s += kernel_w(np.sqrt(r2), h[i], dim, kid)
+            s += kernel_w(np.sqrt(pair_offset(x, i, idx[e], period)[3]), h[i], dim, kid)
         out[i] = s
 
 
@@ -82,12 +77,7 @@ def _solve_h(x, hg, hmax, off, idx, period, kid, support, target, method, tol, m
             m = off[i + 1] - off[i]
             r = dist[:m]
             for e in range(m):
-                j = idx[off[i] + e]
-                r2 = 0.0
-                for a in range(dim):
-                    d = min_image(x[i, a] - x[j, a], period[a])
-                    r2 += d * d
-                r[e] = np.sqrt(r2)
+                r[e] = np.sqrt(pair_offset(x, i, idx[off[i] + e], period)[3])
             hi = hmax[i]
             s_hi = _S(r, hi, dim, kid, support)[0]
             flagged[i] = s_hi < target

@@ -59,6 +59,7 @@ from hybrid.particles.neighbours import (Box, candidate_arrays, candidates_from,
 from hybrid.particles.operators import ParticleOperators, _gfac
 from hybrid.particles.smoothing import _solve_h, gather_volume
 from hybrid.physics.euler import cons_to_prim_array
+from hybrid.rowloads import row3
 from hybrid.schemes.base import prefixed, unprefixed
 from hybrid.schemes.particle_base import Geometry, ParticleScheme
 
@@ -93,16 +94,20 @@ def summation_density(x, h, m, off, idx, period, kid, rho):
 def monaghan_pi(x, v, h, rho, c, i, j, d0, d1, d2, r2, alpha, beta, eps):
     """Monaghan's Pi_ij (symmetric in i, j) for the pair i, j with d = x_i - x_j, r2 = |d|^2."""
     dim = x.shape[1]
-    vr = (v[i, 0] - v[j, 0]) * d0
+    vi0, vi1, vi2 = row3(v, i)  # every read before a branch (``hybrid.rowloads``)
+    vj0, vj1, vj2 = row3(v, j)
+    hij = 0.5 * (h[i] + h[j])
+    csum = c[i] + c[j]
+    rhosum = rho[i] + rho[j]
+    vr = (vi0 - vj0) * d0
     if dim > 1:
-        vr += (v[i, 1] - v[j, 1]) * d1
+        vr += (vi1 - vj1) * d1
     if dim > 2:
-        vr += (v[i, 2] - v[j, 2]) * d2
+        vr += (vi2 - vj2) * d2
     if vr >= 0.0:
         return 0.0
-    hij = 0.5 * (h[i] + h[j])
     mu = hij * vr / (r2 + eps * hij * hij)
-    return mu * (beta * mu - alpha * 0.5 * (c[i] + c[j])) / (0.5 * (rho[i] + rho[j]))
+    return mu * (beta * mu - alpha * 0.5 * csum) / (0.5 * rhosum)
 
 
 @threaded(cache=True)

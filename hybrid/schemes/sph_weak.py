@@ -84,6 +84,7 @@ from hybrid.particles.kernels import (_fboth, _hpow, _profile, norm, support_fac
 from hybrid.particles.neighbours import ROW_BLOCKS, Neighbours, longest_row, pair_offset
 from hybrid.particles.operators import _Ba, _gfac, _gfac_h, _invert
 from hybrid.physics.euler import cons_to_prim_array
+from hybrid.rowloads import block3, row3
 from hybrid.schemes.particle_base import Geometry
 from hybrid.schemes.sph_classical import (
     VISCOSITY_PARAMS,
@@ -101,43 +102,49 @@ SHAPES = ("isotropic", "lagrangian")
 @njit(cache=True, inline="always")
 def _pressure_pair(p, v, i, j, P0, P1, P2, Q0, Q1, Q2, dim):
     """G_ij = F_i.P_ij - F_j.Q_ij with F = (0, p I, p v): (momentum components, energy)."""
-    vP = v[i, 0] * P0
-    vQ = v[j, 0] * Q0
+    vi0, vi1, vi2 = row3(v, i)  # every read before a branch (``hybrid.rowloads``)
+    vj0, vj1, vj2 = row3(v, j)
+    pi = p[i]
+    pj = p[j]
+    vP = vi0 * P0
+    vQ = vj0 * Q0
     if dim > 1:
-        vP += v[i, 1] * P1
-        vQ += v[j, 1] * Q1
+        vP += vi1 * P1
+        vQ += vj1 * Q1
     if dim > 2:
-        vP += v[i, 2] * P2
-        vQ += v[j, 2] * Q2
-    return (p[i] * P0 - p[j] * Q0, p[i] * P1 - p[j] * Q1, p[i] * P2 - p[j] * Q2,
-            p[i] * vP - p[j] * vQ)
+        vP += vi2 * P2
+        vQ += vj2 * Q2
+    return (pi * P0 - pj * Q0, pi * P1 - pj * Q1, pi * P2 - pj * Q2, pi * vP - pj * vQ)
 
 
 @njit(cache=True, inline="always")
 def _store_rates(dU, i, m0, m1, m2, en, dim):
-    """dU[i] <- (0, m, en): the mass rate is zero (masses are constant)."""
+    """dU[i] <- (0, m, en): the mass rate is zero (masses are constant). No branch
+    (``hybrid.rowloads``): the components beyond dim go to the energy's column first, and
+    the energy, written last, overwrites them."""
+    e = dim + 1
     dU[i, 0] = 0.0
     dU[i, 1] = m0
-    if dim > 1:
-        dU[i, 2] = m1
-    if dim > 2:
-        dU[i, 3] = m2
-    dU[i, dim + 1] = en
+    dU[i, min(2, e)] = m1
+    dU[i, min(3, e)] = m2
+    dU[i, e] = en
 
 
 @njit(cache=True, inline="always")
 def _viscous_pair(Pi, rho, v, i, j, P0, P1, P2, Q0, Q1, Q2, dim, g0, g1, g2, ge):
     """Monaghan's Pi_ij added to the pair exchange: g += q A, ge += q vbar_ij . A with
     q = rho_i rho_j Pi_ij / 2, A = P_ij - Q_ij, vbar_ij = (v_i + v_j) / 2."""
+    vi0, vi1, vi2 = row3(v, i)  # every read before a branch (``hybrid.rowloads``)
+    vj0, vj1, vj2 = row3(v, j)
     q = 0.5 * (rho[i] * rho[j] * Pi)
     A0 = P0 - Q0
     A1 = P1 - Q1
     A2 = P2 - Q2
-    vA = (0.5 * (v[i, 0] + v[j, 0])) * A0
+    vA = (0.5 * (vi0 + vj0)) * A0
     if dim > 1:
-        vA += (0.5 * (v[i, 1] + v[j, 1])) * A1
+        vA += (0.5 * (vi1 + vj1)) * A1
     if dim > 2:
-        vA += (0.5 * (v[i, 2] + v[j, 2])) * A2
+        vA += (0.5 * (vi2 + vj2)) * A2
     return g0 + q * A0, g1 + q * A1, g2 + q * A2, ge + q * vA
 
 
@@ -186,16 +193,17 @@ def weak_rates(x, h, w, B, rho, v, p, c, off, idx, period, kid, alpha, beta, eps
 @njit(cache=True, inline="always")
 def _Md(M, i, d0, d1, d2, dim):
     """M_i d (padded with zeros)."""
-    m0 = M[i, 0, 0] * d0
+    M00, M01, M02, M10, M11, M12, M20, M21, M22 = block3(M, i)  # (``hybrid.rowloads``)
+    m0 = M00 * d0
     m1 = 0.0
     m2 = 0.0
     if dim > 1:
-        m0 += M[i, 0, 1] * d1
-        m1 = M[i, 1, 0] * d0 + M[i, 1, 1] * d1
+        m0 += M01 * d1
+        m1 = M10 * d0 + M11 * d1
     if dim > 2:
-        m0 += M[i, 0, 2] * d2
-        m1 += M[i, 1, 2] * d2
-        m2 = M[i, 2, 0] * d0 + M[i, 2, 1] * d1 + M[i, 2, 2] * d2
+        m0 += M02 * d2
+        m1 += M12 * d2
+        m2 = M20 * d0 + M21 * d1 + M22 * d2
     return m0, m1, m2
 
 
