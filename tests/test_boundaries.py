@@ -217,6 +217,15 @@ def test_vortex_leaves_the_nonreflecting_outlet_reflecting_at_most_1_percent():
     assert floor["reflected"] <= 0.002, floor
 
 
+def test_vortex_leaves_the_nonreflecting_outlet_of_triangles_reflecting_at_most_1_percent():
+    """The same on 100^2 squares cut into right triangles, where only every other cell of
+    the outlet's column has a face on it (0.76% measured; 1.12% while the increment took
+    the depth |cell| / |face| instead of the centroid-to-ghost distance)."""
+    r = B.vortex_outlet(100, "tri")
+    assert r["reflected"] <= 0.01, r
+    assert r["mass_balance"] <= 1e-12 and r["energy_balance"] <= 1e-12, r
+
+
 @pytest.mark.parametrize("element", ["tri", "quad"])
 def test_uniform_flow_stays_uniform_through_the_nonreflecting_outlet(element):
     """Uniform M = 0.5 flow: the increments vanish (no gradient, p = p_inf) and the outlet's

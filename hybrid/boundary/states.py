@@ -139,7 +139,7 @@ def nonreflecting_increments(W, G, bcell, bA, depth, btype, W_data, gamma):
     """W_data[k, nvar + 1] <- delta of every NONREFLECTING face k, from its inside cell's
     state W[bcell[k]] and limited gradients G[bcell[k]] (n, nvar, dim):
 
-      delta = h (dn_target - dn_inside),    h = depth[k] = |cell| / |face|,
+      delta = h (dn_target - dn_inside),    h = depth[k] = 2 (x_face - x_cell) . n,
       dn_inside = n . grad p - rho c n . grad u_n          (the cell's d w- / dn)
       dn_target = T / (U + c - u_n) - (sigma/L) (1 + u_n/c) (p - p_inf)
 

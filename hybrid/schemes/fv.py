@@ -197,12 +197,14 @@ class FiniteVolume(Scheme):
         self.s_bfaces = np.zeros(nb)
         self.geometry = fv_fused.face_geometry(mesh)
         self.flux_registered = flux_name(flux)
-        # nonreflecting faces: their cells' depth |cell| / |face| (``nonreflecting_increments``)
+        # nonreflecting faces: the distance along n from their cell's centroid to its ghost,
+        # twice the centroid's distance to the face (``nonreflecting_increments``)
         self.nonreflecting = nb_faces_of(self.btype, NONREFLECTING)
         if self.nonreflecting.size and law.name != "euler":
             raise CaseError(f"boundary: 'nonreflecting' needs the Euler equations (physics "
                             f"'{law.name}' has no acoustic waves here)")
-        self.depth = mesh.volumes[mesh.bcell] / np.linalg.norm(mesh.bA, axis=1)
+        n_b = mesh.bA / np.linalg.norm(mesh.bA, axis=1)[:, None]
+        self.depth = 2.0 * np.abs(np.einsum("kd,kd->k", mesh.bx - mesh.centroids[mesh.bcell], n_b))
         self.line = (self._line_work() if mesh.dim == 1 and law.name == "euler"
                      and not self.nonreflecting.size else None)
         if order == 2 or self.line is not None:
