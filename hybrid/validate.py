@@ -472,6 +472,19 @@ def _hybrid_sedov(ctx):
     return out
 
 
+def _fv_cylinder(ctx):
+    """The Mach 3 cylinder (cylinder_mach3_fv) at R/10, R/20, R/40 to t = 40 R/U: the bow
+    shock's stand-off on the stagnation line, its Richardson limit, the change of the
+    finest run's stand-off over its last 5 R/U."""
+    from hybrid.studies import cylinder as C
+
+    out = C.study((10, 20, 40))
+    out.pop("fv")
+    out["fv_limit_vs_billig_abs"] = abs(out["fv_limit_vs_billig"])
+    out["fv_finest_vs_billig_abs"] = abs(out["fv_finest_vs_billig"])
+    return out
+
+
 def _cases(ctx, quick: bool):
     """Every shipped case with an exact solution, run to its end: its L1 errors and its
     conservation drift (conservative schemes: <= 1e-12)."""
@@ -503,6 +516,7 @@ STUDIES = {s.name: s for s in (
     Study("fv_vortex_short", _fv_vortex_short, True, "FV isentropic vortex, levels 0-2, t = 2"),
     Study("fv_vortex_period", _fv_vortex_period, False, "FV isentropic vortex, levels 1-3, t = 10"),
     Study("fv_drift", _fv_drift, True, "FV periodic unstructured, 1000 steps"),
+    Study("fv_cylinder", _fv_cylinder, False, "FV Mach 3 cylinder stand-off, R/10, R/20, R/40, t = 40 R/U"),
     Study("sph_findings", _sph_findings, True, "SPH: variable h, conservation, Fig. 3"),
     Study("sph_sod_table", _sph_sod_table, True, "SPH Sod table, 5 schemes"),
     Study("sph_neighbours", _sph_neighbours, True, "SPH 2D planar Sod, 8 (flow-carried and isotropic "
@@ -604,6 +618,12 @@ CHECKS: tuple[Check, ...] = (
             f"order_{f}", ">=", 1.8, T + ">= 1.8") for f in ("density", "velocity", "pressure")),
     Check(FV, "Periodic 2D unstructured, 1000 steps: max relative drift", "fv_drift", "drift", "<=", 1e-12,
           E + "conservation to round-off"),
+    Check(FV, "Mach 3 cylinder (cylinder_mach3_fv, HLL), stand-off Delta / R: Richardson limit of R/10, R/20, R/40 against Billig's 0.649, abs(ratio - 1)",
+          "fv_cylinder", "fv_limit_vs_billig_abs", "<=", 0.08, T + "within 8% of Billig's correlation"),
+    Check(FV, "same, the R/40 run against Billig's 0.649, abs(ratio - 1)",
+          "fv_cylinder", "fv_finest_vs_billig_abs", "<=", 0.08, T + "within 8% of Billig's correlation"),
+    Check(FV, "same, R/40: change of the stand-off over the last 5 R/U (settled by t = 40 R/U)",
+          "fv_cylinder", "fv_40_settling", "<=", 0.005, T + "steady: <= 0.005 R"),
     # particle schemes
     *(Check(SPH, f"Sod, {s} ({h} h): L1({f})", "sph_sod_table", f"{s}_{f}", "~", (v, 0.01), R)
       for (s, h), vals in SPH_SOD_TABLE.items() for f, v in zip(("density", "velocity", "pressure"), vals)),
