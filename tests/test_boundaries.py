@@ -183,6 +183,33 @@ def test_rest_in_curved_container_weak_walls():
     assert r["max_v_over_c"] <= 1e-10, r
 
 
+
+@pytest.mark.parametrize("ymax", ["transmissive", "wall"])
+def test_supersonic_stream_along_weak_walls_stays_uniform(ymax):
+    """A Mach 3 stream along weak walls, entering through an inflow side and leaving through
+    a transmissive one (the set-up of the Mach 3 cylinder without the body): uniform to
+    round-off. The closure corrects the wall vectors along their normals only; corrected as
+    whole vectors they tilted, and the corners with the open sides lost 1.2% of the density."""
+    from hybrid.particles.population import FLUID
+
+    stream = {"rho": 1.4, "velocity": [3.0, 0.0], "p": 1.0}
+    case = {"name": "stream", "title": "stream along walls", "description": "uniform",
+            "reference": "exact: uniform", "physics": {"dim": 2, "gamma": 1.4},
+            "particles": {"bounds": [[-1.0, 0.0], [0.0, 0.4]], "count": [40, 16],
+                          "h_over_dx": 1.0},
+            "initial": {"type": "uniform", **stream},
+            "boundary": {"xmin": {"type": "inflow", **stream}, "xmax": "transmissive",
+                         "ymin": "wall", "ymax": ymax},
+            "scheme": {"name": "sph-ale", "flux": "hllc", "order": 2, "limiter": "barth_jespersen",
+                       "transport": "eulerian", "walls": "weak", "correction": "free_stream",
+                       "volumes": "integrated"},
+            "time": {"t_end": 1.0, "cfl": 0.4, "integrator": "hancock"},
+            "output": {"snapshots": 0, "history": False}}
+    r = run_case(case, write=False)
+    W = r.scheme.primitive(r.state)[r.state["kind"] == FLUID]
+    assert r.steps > 100
+    assert np.abs(W - [1.4, 3.0, 0.0, 1.0]).max() <= 1e-12 * 3.0
+
 # ----------------------------------------------------------------- open sides, buffers
 
 @pytest.mark.parametrize("dim", [1, 2])

@@ -18,7 +18,10 @@ near it (seed §3.1). Each wall element s (centroid y_s, area vector A_s out of 
 
 and consistency needs the pair vectors of every particle to close with its wall vectors,
 sum_j A_ij + A_i^wall = 0 (De Leffe et al. 2009; Ferrand et al. 2013): the free-stream
-closure solves for it, the wall pairs (i, wall) entering as anchors (fixed ends, mu = 0).
+closure solves for it, correcting the wall vectors along their own normals only (they stay
+normal to the wall, so a stream along it sees no flux through it; corrected as whole vectors,
+as pairs to a fixed anchor, they tilted, and a Mach 3 stream along a wall lost 1.2% of its
+density at the corners with the open sides; ``hybrid.pairs.closure``).
 The flux through A_i^wall is the half Riemann problem of the particle state against its
 mirror about the moving wall: no mass, the pressure p* of the symmetric problem
 
@@ -66,40 +69,33 @@ def wall_pressure(rho, un, p, gamma):
 
 
 @njit(cache=True)
-def wall_fluxes(wp, wk, A, mu, corrected, W, vwall, params, dU, impulse, dw, want_w):
-    """For every wall pair k (particle wp[k], wall wk[k], vector A[k], closed by
-    |A_k| mu_i if ``corrected``): G = |A'| (0, p* n, p* v_w . n) with the wall pressure of
-    the particle state; dU[i] -= G, impulse[wall] += G (what the wall receives), and
-    dw[i] += A' . v_w if ``want_w`` (the wall face moves with the wall)."""
+def wall_fluxes(wp, wk, A, W, vwall, params, dU, impulse, dw, want_w):
+    """For every wall pair k (particle wp[k], wall wk[k], vector A[k], the closure's
+    corrected one ``corrected_wall_vectors`` with the free-stream correction):
+    G = |A| (0, p* n, p* v_w . n) with the wall pressure of the particle state; dU[i] -= G,
+    impulse[wall] += G (what the wall receives), and dw[i] += A . v_w if ``want_w`` (the
+    wall face moves with the wall)."""
     gamma = params[0]
     nvar = W.shape[1]
     dim = A.shape[1]
     for k in range(wp.shape[0]):
         i = wp[k]
         wall = wk[k]
-        a = 0.0
+        area = 0.0
         for d in range(dim):
-            a += A[k, d] * A[k, d]
-        a = np.sqrt(a)
-        if not a > 0.0:
-            continue
-        area2 = 0.0
-        Ac = np.empty(dim)
-        for d in range(dim):
-            Ac[d] = A[k, d] + (a * mu[i, d] if corrected else 0.0)
-            area2 += Ac[d] * Ac[d]
-        area = np.sqrt(area2)
+            area += A[k, d] * A[k, d]
+        area = np.sqrt(area)
         if not area > 0.0:
             continue
         un = 0.0
         s = 0.0
         for d in range(dim):
-            nd = Ac[d] / area
+            nd = A[k, d] / area
             un += (W[i, 1 + d] - vwall[wall, d]) * nd
             s += vwall[wall, d] * nd
         ps = wall_pressure(W[i, 0], un, W[i, nvar - 1], gamma)
         for d in range(dim):
-            g = ps * Ac[d]
+            g = ps * A[k, d]
             dU[i, 1 + d] -= g
             impulse[wall, 1 + d] += g
         ge = ps * s * area
@@ -108,7 +104,7 @@ def wall_fluxes(wp, wk, A, mu, corrected, W, vwall, params, dU, impulse, dw, wan
         if want_w:
             f = 0.0
             for d in range(dim):
-                f += Ac[d] * vwall[wall, d]
+                f += A[k, d] * vwall[wall, d]
             dw[i] += f
 
 

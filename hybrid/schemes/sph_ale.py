@@ -106,7 +106,7 @@ from hybrid.fluxes.registry import flux_kernels
 from hybrid.io.params import Param, one_of
 from hybrid.pairs import PairSet
 from hybrid.pairs.accumulate import add_pair_flux, chunk_bounds, reduce_chunks, volume_rate
-from hybrid.pairs.closure import close_pair_vectors
+from hybrid.pairs.closure import close_pair_vectors, corrected_wall_vectors
 from hybrid.pairs.limiters import PHI_ORDER, bounded_phi, noise_floor
 from hybrid.pairs.reconstruction import (keep_positive, limit_characteristic, limited_value,
                                          pair_mean_sound)
@@ -1161,25 +1161,20 @@ class SPHALE(ParticleScheme):
 
     def closure(self, cfg) -> np.ndarray:
         """The free-stream multipliers mu (n_all, dim) of the configuration (see
-        close_pair_vectors): buffers and images are fixed ends; each weak-wall vector is a pair
-        with a fixed virtual end (an anchor), so that sum_j A_ij + A_i^wall closes."""
+        close_pair_vectors): buffers and images are fixed ends; the weak-wall vectors are
+        corrected along their own normals only (they stay normal to the wall: a stream along
+        a wall sees no flux through it), so that sum_j A'_ij + A'_i^wall closes."""
         if cfg.mu is None:
             ps = self.pair_set(cfg)
             r = self.pair_sums(cfg)
             pi, pj, A, fixed = ps.i, ps.j, ps.A, cfg.fixed
-            if cfg.wall is not None and cfg.wall[0].size:
-                K = cfg.wall[0].size
-                pi = np.concatenate([pi, cfg.wall[0]])
-                pj = np.concatenate([pj, cfg.n_all + np.arange(K, dtype=np.int64)])
-                A = np.concatenate([A, cfg.wall[2]])
-                r = np.concatenate([r, np.zeros((K, r.shape[1]))])
-                fixed = np.concatenate([fixed, np.ones(K, dtype=bool)])
             nodes = None
             if self.coupling is not None:  # coupled buffers contracted into their cells
                 nodes, pi, pj, A, r, fixed = self.coupling.closure_graph(cfg, pi, pj, A, r, fixed)
             mu0 = self._mu if self._mu is not None and self._mu.shape == r.shape else None
+            walls = (cfg.wall[0], cfg.wall[2]) if cfg.wall is not None else None
             mu, self.closure_iterations, self.closure_residual = close_pair_vectors(
-                pi, pj, A, r, fixed, mu0)
+                pi, pj, A, r, fixed, mu0, walls=walls)
             self._mu = mu
             cfg.mu = np.ascontiguousarray(mu[:cfg.n_all] if nodes is None else mu[nodes])
             if self.coupling is not None:
@@ -1313,8 +1308,10 @@ class SPHALE(ParticleScheme):
             np.add.at(impulse, cfg.img_wall, dU[n:])
         if cfg.wall is not None and cfg.wall[0].size:
             wp, wk, wA = cfg.wall
-            wall_fluxes(wp, wk, wA, mu, corrected, W_all, self._vwall, self.params, dU,
-                        impulse, dw_ if self.integrate_w else np.zeros(1), self.integrate_w)
+            if corrected:
+                wA = corrected_wall_vectors(wp, wA, mu)
+            wall_fluxes(wp, wk, wA, W_all, self._vwall, self.params, dU, impulse,
+                        dw_ if self.integrate_w else np.zeros(1), self.integrate_w)
         fixed = cfg.fixed
         buffers = np.flatnonzero(fixed[:n])
         dU = dU[:n]
