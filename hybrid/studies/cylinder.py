@@ -54,10 +54,10 @@ def standoff(scheme, state, case, spacing, radius=1.0, center=(0.0, 0.0), band=N
     M2 = speed * speed * rho_inf / (g * p_inf)
     rho2 = rho_inf * (g + 1) * M2 / ((g - 1) * M2 + 2)
     mid = 0.5 * (rho_inf + rho2)
-    k = np.floor((xs - xs.min()) / spacing).astype(np.int64)
-    bins = np.unique(k)
-    xb = np.array([xs[k == j].mean() for j in bins])
-    rb = np.array([rho[k == j].mean() for j in bins])
+    k = np.unique(np.floor((xs - xs.min()) / spacing).astype(np.int64), return_inverse=True)[1]
+    count = np.bincount(k)
+    xb = np.bincount(k, xs) / count
+    rb = np.bincount(k, rho) / count
     up = np.flatnonzero((rb[:-1] < mid) & (rb[1:] >= mid))
     if up.size == 0:
         return float("nan")
