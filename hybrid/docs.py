@@ -130,9 +130,10 @@ BOUNDARY_INTROS = {
     "inflow": "A prescribed outside state (supersonic inflow).",
     "characteristic": "A far field: the incoming Riemann invariants from the far-field state, "
                       "the outgoing ones from inside (subsonic inflow and outflow).",
-    "nonreflecting": "A subsonic outlet for finite volumes (NSCBC): the inside state with its "
-                     "incoming wave set from the cell's gradients, the transverse terms included, "
-                     "and relaxed towards `p` by `sigma` ([boundaries.md](boundaries.md)).",
+    "nonreflecting": "A subsonic outlet (NSCBC): the inside state with its incoming wave set "
+                     "from the inside gradients (a cell's, or a particle's one-sided gradient "
+                     "for its side's buffers), the transverse terms included, and relaxed "
+                     "towards `p` by `sigma` ([boundaries.md](boundaries.md)).",
 }
 
 

@@ -17,6 +17,7 @@ from hybrid.errors import CaseError
 from hybrid.exact.riemann import RiemannProblem
 from hybrid.exact.shock_wall import piston_state
 from hybrid.io.case import load_case
+from hybrid.particles.population import FLUID
 from hybrid.run import build, run_case
 from hybrid.studies import boundaries as B
 
@@ -269,11 +270,55 @@ def test_uniform_flow_stays_uniform_through_the_nonreflecting_outlet(element):
     assert r.drift.max() <= 1e-12
 
 
-def test_particles_refuse_the_nonreflecting_outlet():
-    bnd = {"xmax": {"type": "nonreflecting", "rho": 1.0, "velocity": [0.5], "p": 1.0,
-                    "length": 1.0}}
-    with pytest.raises(CaseError, match="boundary.xmax = 'nonreflecting': a finite-volume condition"):
-        build(load_case(_case(boundary=bnd, scheme={"name": "sph-ale"})))
+def test_fluid_gradients_are_exact_on_linear_fields_and_skip_buffers():
+    """The one-sided least-squares gradient of the particles next to a nonreflecting side:
+    exact on a linear field over the fluid neighbours, whatever the buffers hold."""
+    from hybrid.boundary.openings import fluid_gradients
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 1.0, (60, 2))
+    slope = np.array([[1.5, -2.0], [0.3, 0.7], [-1.0, 0.25], [2.0, 1.0]])
+    W = 1.0 + x @ slope.T
+    fluid = x[:, 0] < 0.6
+    W[~fluid] = 1e3 * rng.standard_normal((int((~fluid).sum()), 4))  # buffers: garbage
+    offsets = np.arange(0, 60 * 59 + 1, 59, dtype=np.int64)
+    index = np.array([j for i in range(60) for j in range(60) if j != i], dtype=np.int64)
+    rows = np.flatnonzero(fluid)[:10]
+    G = np.zeros((rows.size, 4, 2))
+    fluid_gradients(x, W, offsets, index, np.zeros(2), rows, fluid, G)
+    assert np.abs(G - slope[None]).max() <= 1e-12
+
+
+def _particle_channel(over):
+    far = {"rho": 1.0, "velocity": [0.5916079783099616, 0.0], "p": 1.0}
+    base = {"initial": {"type": "uniform", **far}, "particles.count": [20, 10],
+            "particles.bounds": [[0.0, 2.0], [0.0, 1.0]],
+            "boundary.xmax": {"type": "nonreflecting", **far, "length": 2.0},
+            "time.t_end": 3 * 2.0 / far["velocity"][0], "output.snapshots": 0}
+    return run_case(B.CASES / "channel_subsonic_sph_ale.toml", overrides={**base, **over},
+                    write=False), np.array([1.0, far["velocity"][0], 0.0, 1.0])
+
+
+def test_uniform_flow_stays_uniform_through_the_particles_nonreflecting_outlet():
+    """Uniform M = 0.5 flow through particles: the buffers of the nonreflecting side take the
+    inside state (no gradient, p = p_inf), so the fluid stays uniform to round-off over 3
+    flow-throughs, and mass and energy balance with the boundary fluxes."""
+    r, ref = _particle_channel({})
+    W = r.scheme.primitive(r.state)[r.state["kind"] == FLUID]
+    assert np.abs(W - ref).max() <= 1e-12, np.abs(W - ref).max()
+    assert r.drift.max() <= 1e-12
+
+
+def test_particles_vortex_reflects_less_at_the_nonreflecting_outlet_than_at_the_far_field():
+    """The particle channel at 50^2 (Yee-Shu vortex through x = 10): the nonreflecting
+    side's buffers reflect at most half of what the characteristic far field does on the
+    same run (3.8% against 12.4% measured; the 1% of the finite volumes is not reached), and
+    both close the mass and energy balance to round-off."""
+    nr = B.vortex_outlet(50, kind="sph_ale")
+    far = B.vortex_outlet(50, kind="sph_ale", outlet="characteristic")
+    assert nr["reflected"] <= 0.5 * far["reflected"], (nr, far)
+    for r in (nr, far):
+        assert r["mass_balance"] <= 1e-12 and r["energy_balance"] <= 1e-12, r
 
 
 # ------------------------------------------------------------------------- bad geometry

@@ -25,9 +25,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from hybrid.boundary.spec import condition, kind as cond_kind
-from hybrid.boundary.states import COUPLED, condition_row, ghost_states
+from hybrid.boundary.states import (COUPLED, NONREFLECTING, condition_row, ghost_states,
+                                   nonreflecting_increments)
 from hybrid.particles.population import BUFFER, FLUID
 
 AXIS_NAMES = "xyz"
@@ -117,15 +119,20 @@ def donors(x, fluid, side, sides) -> np.ndarray:
     return out
 
 
-def buffer_states(W, x, side, donor, sides, gamma, out):
+def buffer_states(W, x, side, donor, sides, gamma, out, neighbours=None):
     """out[b] <- the outside state of side[b]'s condition for the donor's state (rows of
-    non-buffers untouched)."""
+    non-buffers untouched). On a NONREFLECTING side (``nonreflecting_buffers``) the donor's
+    state is first extrapolated to the buffer; that needs ``neighbours`` = (x_all, offsets,
+    index, period, fluid) of the configuration."""
     for k, s in enumerate(sides):
         if s.code == COUPLED:
             continue
         b = np.flatnonzero(side == k)
         b = b[donor[b] >= 0]
         if b.size == 0:
+            continue
+        if s.code == NONREFLECTING:
+            out[b] = nonreflecting_buffers(W, x, b, donor[b], s, gamma, neighbours)
             continue
         Win = np.ascontiguousarray(W[donor[b]])
         bA = np.tile(s.normal, (b.size, 1))
@@ -134,6 +141,89 @@ def buffer_states(W, x, side, donor, sides, gamma, out):
         Wg = np.empty_like(Win)
         ghost_states(Win, bA, btype, data, gamma, Wg)
         out[b] = Wg
+
+
+def nonreflecting_buffers(W, x, b, d, s, gamma, neighbours):
+    """The states of the buffers b (donors d) of a NONREFLECTING side s, the finite volumes'
+    condition with the buffer in place of the ghost cell: the donor's state continued
+    linearly to the side (the buffer's foot point) by its one-sided gradient G_d
+    (``fluid_gradients``: over its fluid neighbours only, which the buffers do not bias),
+    with the incoming wave w- = p - rho c u_n changed by
+
+      delta_b = h_b (dn_target - dn_inside),    h_b = (x_b - x_d) . n
+
+    (``nonreflecting_increments``; the ghost's h is the centroid-to-ghost distance likewise).
+    Continued to the buffer itself instead of to the side, the states amplify the gradient's
+    noise (an extrapolation over up to 2.5 spacings) and the run blows up. A continued state
+    whose density or pressure falls below half the donor's is replaced by the donor's."""
+    xa, offsets, index, period, fluid = neighbours
+    donors_, inv = np.unique(d, return_inverse=True)
+    G = np.zeros((donors_.size, W.shape[1], x.shape[1]))
+    L = np.asarray(period, dtype=np.float64)
+    fluid_gradients(xa, W, offsets, index, L, donors_, fluid, G)
+    G = G[inv]
+    dx = np.asarray(x[b] - x[d], dtype=np.float64)
+    wrap = L > 0.0
+    dx[:, wrap] -= L[wrap] * np.round(dx[:, wrap] / L[wrap])
+    to_side = dx.copy()
+    to_side[:, s.axis] = -s.sign * s.depth(x[d])  # the donor's foot point on the side
+    Wd = np.ascontiguousarray(W[d], dtype=np.float64)
+    Wx = Wd + np.einsum("kvd,kd->kv", G, to_side)
+    bad = (Wx[:, 0] < 0.5 * Wd[:, 0]) | (Wx[:, -1] < 0.5 * Wd[:, -1])
+    Wx[bad] = Wd[bad]
+    m = b.size
+    bA = np.tile(s.normal, (m, 1))
+    btype = np.full(m, NONREFLECTING, dtype=np.int64)
+    data = np.tile(s.data, (m, 1))
+    nonreflecting_increments(Wd, G, np.arange(m), bA, np.ascontiguousarray(dx @ s.normal),
+                             btype, data, gamma)
+    Wg = np.empty_like(Wx)
+    ghost_states(Wx, bA, btype, data, gamma, Wg)
+    return Wg
+
+
+@njit(cache=True)
+def fluid_gradients(x, W, offsets, index, period, rows, fluid, out):
+    """out[k] <- the least-squares gradient of W at particle rows[k] over its neighbours j
+    with fluid[j] (j < W.shape[0]), weights 1 / r_ij^2:
+        (sum_j w dx dx^T) g_v = sum_j w dx (W_j,v - W_i,v),  dx = x_j - x_i (minimum image);
+    zero where that matrix is singular (fewer fluid neighbours than dimensions)."""
+    dim = x.shape[1]
+    nvar = W.shape[1]
+    n = W.shape[0]
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        M = np.zeros((dim, dim))
+        rhs = np.zeros((dim, nvar))
+        d = np.empty(dim)
+        for q in range(offsets[i], offsets[i + 1]):
+            j = index[q]
+            if j >= n or not fluid[j]:
+                continue
+            r2 = 0.0
+            for a in range(dim):
+                da = x[j, a] - x[i, a]
+                if period[a] > 0.0:
+                    da -= period[a] * np.round(da / period[a])
+                d[a] = da
+                r2 += da * da
+            if r2 == 0.0:
+                continue
+            wgt = 1.0 / r2
+            for a in range(dim):
+                for c in range(dim):
+                    M[a, c] += wgt * d[a] * d[c]
+                for v in range(nvar):
+                    rhs[a, v] += wgt * d[a] * (W[j, v] - W[i, v])
+        if abs(np.linalg.det(M)) <= 1e-12:  # (entries d_a d_c / r^2 are O(1))
+            for v in range(nvar):
+                for a in range(dim):
+                    out[k, v, a] = 0.0
+            continue
+        g = np.linalg.solve(M, rhs)
+        for v in range(nvar):
+            for a in range(dim):
+                out[k, v, a] = g[a, v]
 
 
 def zone_depth(x, h, fluid, sides, support, margin=0.1) -> np.ndarray:

@@ -13,9 +13,10 @@ as a table; ``default`` applies to every boundary not listed:
                                   velocity from the upwind side (subsonic inflow and outflow,
                                   non-reflecting for waves along the normal)
     {type = "nonreflecting", rho, velocity, p, sigma, length}   subsonic outlet (NSCBC): the
-                                  inside state, its incoming wave set from the cell's gradients
-                                  with the transverse terms and a relaxation sigma towards p
-                                  over the domain length (finite volumes only)
+                                  inside state, its incoming wave set from the inside
+                                  gradients with the transverse terms and a relaxation sigma
+                                  towards p over the domain length (cells: the ghost; particles:
+                                  the buffers, ``hybrid.boundary.openings``)
     periodic                      paired with the opposite side of its axis (both sides)
 
 Finite volumes apply the condition through a ghost state on each boundary face; particles

@@ -97,6 +97,7 @@ from hybrid.ale import (Lagrangian, Regularized, TransportContext, check_transpo
                         get_transport, resolve_transport)
 from hybrid.boundary.openings import assign_sides, buffer_states, donors, plan_update, zone_depth
 from hybrid.boundary.particles import WALL_METHODS, ParticleBoundaries, buffer_layers
+from hybrid.boundary.states import NONREFLECTING
 from hybrid.boundary.walls import (image_positions, mirror_gradients, mirror_images,
                                    mirror_matrices, mirror_vectors, wall_fluxes,
                                    weak_wall_vectors)
@@ -723,15 +724,14 @@ class SPHALE(ParticleScheme):
                    walls=s["walls"])
 
     def check_boundary(self, boundary, periodic):
-        """Every condition but 'nonreflecting' is supported (``ParticleBoundaries`` checks the
-        geometry): its incoming wave is built from the cells' gradients at the face."""
+        """Every condition is supported (``ParticleBoundaries`` checks the geometry); a
+        'nonreflecting' side needs the Euler equations (its incoming wave is acoustic)."""
         from hybrid.boundary.spec import kind
 
         for tag, spec in boundary.items():
-            if kind(spec) == "nonreflecting":
-                raise CaseError(f"boundary.{tag} = 'nonreflecting': a finite-volume condition (its "
-                                "incoming wave comes from the cells' gradients); particle sides "
-                                "take 'characteristic' (a far field with a relaxation)")
+            if kind(spec) == "nonreflecting" and self.law.name != "euler":
+                raise CaseError(f"boundary.{tag} = 'nonreflecting' needs the Euler equations "
+                                f"(physics law '{self.law.name}')")
 
     def _initial_lattice(self, case, bounds, counts, periodic, layers):
         """The particle set is built by ``initial_state`` (``ParticleBoundaries``)."""
@@ -1056,8 +1056,12 @@ class SPHALE(ParticleScheme):
         extensive_to_primitive(np.ascontiguousarray(wU, dtype=np.float64),
                                np.ascontiguousarray(w, dtype=np.float64), self.params, W)
         if self.bnd.sides and not np.all(cfg.fixed[:cfg.n] == False):  # noqa: E712
+            nbr = None
+            if any(s.code == NONREFLECTING for s in self.bnd.sides):  # one-sided gradients
+                nb = cfg.geo.neighbours
+                nbr = (cfg.geo.x, nb.offsets, nb.index, nb.period, state["kind"] == FLUID)
             buffer_states(W, state["x"], state["side"], cfg.donor, self.bnd.sides,
-                          self.law.gamma, W)
+                          self.law.gamma, W, nbr)
             if self.coupling is not None:
                 self.coupling.buffer_states(state, W)
         self._prim = (wU, cfg, W, ckey)

@@ -12,7 +12,7 @@ ghost or weak walls (conservation to round-off, momentum change = the wall impul
 particle crossing a wall), gas at rest in a curved container (weak walls), uniform flow
 through open channels (state, particle count, mass balance), Riemann problems whose end
 states move (Lagrangian against Eulerian transport), the pressure that a subsonic outlet
-reflects when a vortex leaves through it (finite volumes).
+reflects when a vortex leaves through it (cells and particles).
 """
 from __future__ import annotations
 
@@ -215,7 +215,7 @@ def moving_ends(problem="drift", count=400, transport="lagrangian"):
 
 
 def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=1.0, sigma=0.05,
-                  length=10.0, every=0.1, radii=3.0):
+                  length=10.0, every=0.1, radii=3.0, kind="fv"):
     """The subsonic channel (``channel_subsonic_fv``: M = 0.5 along x through [0, 10]^2, the
     Yee-Shu vortex of core radius 1 and strength beta = 5 leaving through x = 10) with
     ``cells`` per 10 units of ``element`` (quad | tri) and the outlet x = 10 ``outlet`` =
@@ -231,10 +231,11 @@ def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=
     does not reach before t_end: its R (the same window x < 10) is the floor of the
     measure, what the vortex itself leaves behind with no outlet (numerical dissipation
     and its tail). Also the balances initial - final - (boundary fluxes out) of mass and
-    energy, relative to the initial totals."""
+    energy, relative to the initial totals. ``kind`` = 'sph_ale': the particle twin
+    ``channel_subsonic_sph_ale`` with ``cells`` particles per 10 units (``element`` unused)."""
     from hybrid.studies.sph_ale import advance
 
-    path = CASES / "channel_subsonic_fv.toml"
+    path = CASES / f"channel_subsonic_{kind}.toml"
     case = load_case(path)
     ini = case["initial"]
     u, x0, p_inf = ini["velocity"][0], ini["center"][0], ini["p"]
@@ -243,13 +244,16 @@ def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=
     xmax = ({"type": "nonreflecting", **far, "sigma": sigma, "length": 10.0}
             if outlet == "nonreflecting" else
             {"type": "characteristic", **far, "relaxation": relaxation})
-    over = {"mesh.cells": [int(round(cells * length / 10.0)), cells],
-            "mesh.bounds": [[0.0, length], [0.0, 10.0]], "mesh.element": element,
-            "boundary.xmax": xmax}
+    counts, bounds = [int(round(cells * length / 10.0)), cells], [[0.0, length], [0.0, 10.0]]
+    over = ({"mesh.cells": counts, "mesh.bounds": bounds, "mesh.element": element} if kind == "fv"
+            else {"particles.count": counts, "particles.bounds": bounds})
+    over["boundary.xmax"] = xmax
     peaks = []
 
     def record(scheme, state, t):
         window = np.asarray(scheme.points(state))[:, 0] < 10.0
+        if "kind" in state:
+            window &= state["kind"] == FLUID
         p = scheme.primitive(state)[window, -1]
         peaks.append((t, float(np.abs(p - p_inf).max()), float(p.min())))
 
@@ -260,7 +264,7 @@ def vortex_outlet(cells=100, element="quad", outlet="nonreflecting", relaxation=
     after = [d for tt, d, _ in peaks if tt >= t_leave * (1 - 1e-12)]
     end = scheme.totals(state)
     balance = [abs(totals0[v] - end[v] - state["outflow"][v]) / abs(totals0[v]) for v in (0, -1)]
-    return {"cells": cells, "element": element, "outlet": outlet, "length": length,
+    return {"kind": kind, "cells": cells, "element": element, "outlet": outlet, "length": length,
             "relaxation": relaxation if outlet == "characteristic" else sigma,
             "steps": steps, "t_leave": t_leave, "t_end": t, "amplitude": A,
             "reflected": max(after) / A, "reflected_at_end": after[-1] / A,
@@ -272,7 +276,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="the figures the default tests assert")
     ap.add_argument("--vortex", action="store_true",
-                    help="only the vortex through the subsonic outlet, at 50^2 and 100^2")
+                    help="only the vortex through the subsonic outlet, at 50^2 and 100^2 (cells, particles)")
     args = ap.parse_args(argv)
     if args.vortex:
         runs = [(f"nonreflecting {n} {el}", dict(cells=n, element=el))
@@ -281,6 +285,11 @@ def main(argv=None):
                  ("characteristic kappa=1 100 quad", dict(outlet="characteristic")),
                  ("characteristic kappa=1 100 tri", dict(outlet="characteristic", element="tri")),
                  ("floor: twice as long, 100 quad", dict(length=20.0))]
+        runs += [(f"particles nonreflecting {n}", dict(cells=n, kind="sph_ale")) for n in (50, 100)]
+        runs += [(f"particles characteristic kappa=1 {n}", dict(cells=n, kind="sph_ale",
+                                                               outlet="characteristic"))
+                 for n in (50, 100)]
+        runs += [("particles floor: twice as long, 50", dict(cells=50, kind="sph_ale", length=20.0))]
         for name, kw in runs:
             r = vortex_outlet(**kw)
             print(f"vortex_outlet {name}: reflected {r['reflected']:.4f} (at t_end "
