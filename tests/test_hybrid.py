@@ -47,22 +47,26 @@ def test_sod_through_the_interface_with_wider_kernels(position, cells):
 
 
 @pytest.mark.parametrize("dim", [1, 2])
-def test_periodic_hybrid_conserves_to_round_off(dim):
-    r = H.conservation(dim, steps=1000)
+@pytest.mark.parametrize("integrator", [None, "hancock"])
+def test_periodic_hybrid_conserves_to_round_off(dim, integrator):
+    """1000 steps of the case's SSP-RK2, or of MUSCL-Hancock (the buffers take their host
+    cells' half-step prediction): mass, momentum, energy to round-off."""
+    r = H.conservation(dim, steps=1000, integrator=integrator)
     assert r["steps"] == 1000
     assert r["max_drift"] <= 1e-12, r
 
 
-@pytest.mark.parametrize("dim, perturbation, limiter", [(1, 0.0, None), (2, 0.0, None),
-                                                        (2, 0.2, "barth_jespersen"), (2, 0.2, "mc")])
-def test_free_stream_stays_uniform_across_the_interface(dim, perturbation, limiter):
+@pytest.mark.parametrize("dim, perturbation, limiter, integrator", [
+    (1, 0.0, None, None), (2, 0.0, None, None), (2, 0.2, "barth_jespersen", None),
+    (2, 0.2, "mc", None), (1, 0.0, None, "hancock"), (2, 0.2, "mc", "hancock")])
+def test_free_stream_stays_uniform_across_the_interface(dim, perturbation, limiter, integrator):
     """A uniform flow through the interfaces stays uniform: deviation <= 1e-10 after 1000
     steps (1D; 2D triangles and a particle lattice; 2D with a 20% perturbed particle cloud,
     Barth-Jespersen and MC limiters). With MC the buffers' ends of the coupling pairs had
     been limited a second time along the pair: the round-off grew 2% a step (1e-5 after
     1000 steps)."""
     steps = 1000
-    r = H.free_stream(dim, perturbation, steps=steps, limiter=limiter)
+    r = H.free_stream(dim, perturbation, steps=steps, limiter=limiter, integrator=integrator)
     assert r["steps"] == steps
     assert r["max_deviation"] <= 1e-10, r
 

@@ -113,6 +113,7 @@ class CouplingLayer:
         self._cell_node = None  # closure node of each cell (-1: not on the interface)
         self.W_cells = None
         self.G_cells = None
+        self.W_half = None
         # the interface face vector of each host cell: the cells' own closure is
         # sum_i A_ci = A_f(interface) (its other faces close with it)
         self.face_of_cell = np.zeros((cells.mesh.n_cells, cells.law.dim))
@@ -174,24 +175,30 @@ class CouplingLayer:
                                self.cells.params, W)
         self.cells.W_inflow[f, :W.shape[1]] = W
 
-    def set_cells(self, W, G=None):
-        """The cell state (and limited gradients) of the current stage."""
+    def set_cells(self, W, G=None, W_half=None):
+        """The cell state (and limited gradients) of the current stage; with MUSCL-Hancock
+        also the cells' states predicted half a step ahead (``W_half``), which the buffers
+        take in the particles' predictor."""
         self.W_cells = W
         self.G_cells = G
+        self.W_half = W_half
 
-    def buffer_states(self, pstate, W):
-        """W[b] <- the host cell's state at x_b for every coupled buffer b."""
+    def buffer_states(self, pstate, W, half=False):
+        """W[b] <- the host cell's state at x_b for every coupled buffer b,
+        W_c + grad W_c . (x_b - x_c); with ``half`` from the cells' predicted state W_c^{n+1/2}
+        (the Hancock half step: a buffer is predicted as its host cell is)."""
         rows = self.coupled_rows(pstate)
         if rows.size == 0:
             return
         c = self.hosts(pstate)
-        Wb = self.W_cells[c].copy()
+        Wc = self.W_half if half else self.W_cells
+        Wb = Wc[c].copy()
         if self.reconstruct and self.G_cells is not None:
             d = (pstate["x"][rows] + self._shift_of(pstate["side"][rows])
                  - self.cells.mesh.centroids[c])
             Wb += np.einsum("bva,ba->bv", self.G_cells[c], d)
             bad = ~((Wb[:, 0] > 0.0) & (Wb[:, -1] > 0.0))
-            Wb[bad] = self.W_cells[c[bad]]
+            Wb[bad] = Wc[c[bad]]
         W[rows] = Wb
 
     def buffer_gradients(self, cfg, grad):

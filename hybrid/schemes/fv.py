@@ -347,11 +347,12 @@ class FiniteVolume(Scheme):
                                    hancock, chunk_bounds(n, chunk_count(n, 16)), G, Wp)
         return G, Wp
 
-    def rhs(self, state, t, gradients=None):
+    def rhs(self, state, t, gradients=None, predicted=None):
         """d(w U)/dt of every cell through the fused kernels of ``fv_fused``. ``gradients``:
         the ``limited_gradients`` of this state, where the caller has them already (a hybrid
         stage computes them for its buffer particles; without Hancock the faces then
-        extrapolate from W itself, so the result is the same bit for bit)."""
+        extrapolate from W itself, so the result is the same bit for bit); with Hancock,
+        ``predicted`` the states ``_muscl`` predicted with them."""
         if self.flux_registered is None:
             return self.reference_rhs(state, t)
         W = self.cell_primitives(state)
@@ -361,6 +362,8 @@ class FiniteVolume(Scheme):
         n, nvar = W.shape
         if self.order == 2 and gradients is not None and not self.hancock:
             G, Wp = gradients, W
+        elif self.order == 2 and gradients is not None and predicted is not None:
+            G, Wp = gradients, predicted
         elif self.order == 2:
             G, Wp = self._muscl(W, 0.5 * self.dt, self.hancock)
         else:  # first order: zero gradients, cell values on the faces

@@ -105,9 +105,6 @@ class Hybrid(Scheme):
         self.particles.tiled_volume = float(np.prod(np.diff(self.particles.bounds, axis=1)))
         self.particles.ordered = False  # the cell-scan order (``SPHALE.ordered``)
         case["scheme"]["particles"]["transport"] = parts_case["scheme"]["transport"]
-        if self.cells.hancock:
-            raise CaseError("time.integrator = 'hancock' is not available for hybrid runs (use "
-                            "ssp_rk2 or ssp_rk3: one integrator for cells and particles)")
         check_tiling(self.cells, self.particles, cp, law.dim)
         self.layer = CouplingLayer(self.cells, self.particles, cp["links"], cp["reconstruct"])
         self.particles.coupling = self.layer
@@ -132,16 +129,22 @@ class Hybrid(Scheme):
         the coupling layer (the buffers' states)."""
         return self._stage_cells_and_gradients(state)[0]
 
-    def _stage_cells_and_gradients(self, state):
-        """(cells' sub-state, their limited gradients or None) after ``_stage_cells``'s
-        hand-over: the gradients serve the buffers and then the cells' own faces."""
+    def _stage_cells_and_gradients(self, state, predict=False):
+        """(cells' sub-state, their limited gradients or None, their Hancock prediction or
+        None) after ``_stage_cells``'s hand-over: the gradients serve the buffers and then
+        the cells' own faces; with ``predict`` (a MUSCL-Hancock rhs) also the cells' states
+        half a step ahead, W + dt/2 W_t, which the buffers take in the particles' predictor."""
         cs = _sub(state, CELLS)
         ps = _sub(state, PARTS)
         self.layer.cell_ghosts(ps)
         W = self.cells.cell_primitives(cs)
-        G = self.cells.limited_gradients(W) if self.layer.reconstruct else None
-        self.layer.set_cells(W, G)
-        return cs, G
+        Wh = None
+        if predict and self.cells.hancock:
+            G, Wh = self.cells._muscl(W, 0.5 * self.cells.dt, True)
+        else:
+            G = self.cells.limited_gradients(W) if self.layer.reconstruct else None
+        self.layer.set_cells(W, G, Wh)
+        return cs, G, Wh
 
     def prepare_step(self, state, t, dt):
         self.cells.prepare_step(_sub(state, CELLS), t, dt)
@@ -151,10 +154,10 @@ class Hybrid(Scheme):
         self.particles.after_stage(_sub(state, PARTS), t)
 
     def rhs(self, state, t):
-        cs, G = self._stage_cells_and_gradients(state)
+        cs, G, Wh = self._stage_cells_and_gradients(state, predict=True)
         ps = _sub(state, PARTS)
         rp = self.particles.rhs(ps, t)
-        rc = self.cells.rhs(cs, t, gradients=G if self.cells.order == 2 else None)
+        rc = self.cells.rhs(cs, t, gradients=G if self.cells.order == 2 else None, predicted=Wh)
         self.layer.receipts_to_cells(ps, rc["wU"])
         out = _join(rc, rp)
         out["outflow"] = rc["outflow"] + rp["outflow"]

@@ -1357,13 +1357,16 @@ class SPHALE(ParticleScheme):
     def _predict(self, cfg, W_all, grad, rng, v0_all, half):
         """W^{n+1/2} (n_all rows) of the Hancock step: the quasi-linear primitive form in the
         frame of the moving particles (``hybrid.physics.euler.primitive_time_derivative``),
-        clipped to [Wmin, Wmax] of the neighbourhood; buffers keep W, images mirror their
-        source's prediction."""
+        clipped to [Wmin, Wmax] of the neighbourhood; buffers keep W (those of a hybrid
+        run's coupling layer take their host cell's prediction), images mirror their source's
+        prediction."""
         Wh = np.empty_like(W_all)
         primitive_time_derivative(W_all, grad, self.params, half, Wh, np.ascontiguousarray(v0_all))
         np.clip(Wh, rng[0], rng[1], out=Wh)
         buf = np.flatnonzero(cfg.fixed[:cfg.n])
         Wh[buf] = W_all[buf]
+        if self.coupling is not None and self.coupling.W_half is not None:
+            self.coupling.buffer_states(self.coupling.view(cfg), Wh, half=True)
         return cfg.mirror_states(Wh[:cfg.n])
 
     def reference_rhs(self, state, t):

@@ -128,9 +128,10 @@ def _overshoot(r, x0, half):
     return over / jump if hi - lo > 1e-12 * hi else over / hi
 
 
-def conservation(dim=1, steps=1000):
+def conservation(dim=1, steps=1000, integrator=None):
     """Periodic hybrid runs of a travelling nonlinear sound wave (1D) or the vortex case
-    (2D): max relative drift of mass, momentum, energy over ``steps`` steps."""
+    (2D): max relative drift of mass, momentum, energy over ``steps`` steps (``integrator``:
+    time.integrator if not the case's)."""
     if dim == 1:
         raw = _raw("acoustic_pulse_hybrid")
         raw["boundary"] = {"xmin": "periodic", "xmax": "periodic"}
@@ -138,6 +139,8 @@ def conservation(dim=1, steps=1000):
                           "wavenumber": [1.0]}
     else:
         raw = _raw("vortex_hybrid_2d")
+    if integrator is not None:
+        raw["time"]["integrator"] = integrator
     raw["time"]["t_end"] = 1e9  # no end: max_steps ends the run
     raw["time"]["dt_min"] = 1e-12  # the guard's floor then absolute (its default is 1e-12 t_end)
     raw["time"]["max_steps"] = steps
@@ -146,11 +149,11 @@ def conservation(dim=1, steps=1000):
             **r.diagnostics}
 
 
-def free_stream(dim=1, perturbation=0.0, steps=1000, limiter=None):
+def free_stream(dim=1, perturbation=0.0, steps=1000, limiter=None, integrator=None):
     """Uniform flow (rho 1, v = (0.7, 0.3), p 1) across the interfaces of a periodic hybrid
     domain: max relative deviation of the state after ``steps`` steps, and the tiling of the
     volumes (cells + fluid particles) against the domain. ``limiter``: the particles' limiter
-    if not the case's."""
+    if not the case's; ``integrator``: time.integrator if not the case's."""
     if dim == 1:
         raw = _raw("acoustic_pulse_hybrid")
         raw["boundary"] = {"xmin": "periodic", "xmax": "periodic"}
@@ -162,6 +165,8 @@ def free_stream(dim=1, perturbation=0.0, steps=1000, limiter=None):
     raw["particles"]["perturbation"] = perturbation
     if limiter is not None:
         raw["scheme"]["particles"]["limiter"] = limiter
+    if integrator is not None:
+        raw["time"]["integrator"] = integrator
     raw["time"]["t_end"] = 1e9  # no end: max_steps ends the run
     raw["time"]["dt_min"] = 1e-12  # the guard's floor then absolute (its default is 1e-12 t_end)
     raw["time"]["max_steps"] = steps
