@@ -88,10 +88,19 @@ def _vortex_study():
 def test_vortex_across_the_interface():
     """vortex_hybrid_2d at 40 and 80 points across: observed order >= 1.6, and the interface
     adds nothing to the error of the pure particle run (ratio <= 1.1 at each level). (Within
-    1.5x of pure FV is not met: the pure particle run itself is 3-4x FV's error.)"""
+    1.5x of pure FV on the case's triangles is not met: they hold twice the particles'
+    unknowns at the same spacing, and the pure particle run has 1.6-1.8x their error.)"""
     r = _vortex_study()
     assert r["order_hybrid"] >= 1.6, r
     assert max(r["ratio_sph_ale"]) <= 1.1, r
+
+
+def test_vortex_across_the_interface_with_as_many_cells_as_particles():
+    """The same with quads (one cell per particle spacing, as many unknowns as the
+    particles): the hybrid within 1.5x of pure FV at 40 and 80 points across, order >= 1.6."""
+    r = H.vortex(levels=(20, 40), element="quad")
+    assert max(r["ratio"]) <= 1.5, r
+    assert r["order_hybrid"] >= 1.6, r
 
 
 # --- the same problems through FV, SPH-ALE and the hybrid, side by side ---------------------

@@ -180,10 +180,13 @@ def free_stream(dim=1, perturbation=0.0, steps=1000, limiter=None, integrator=No
             "closure_residual": r.scheme.particles.closure_residual}
 
 
-def vortex(levels=(20, 40, 80), t_end=2.0):
+def vortex(levels=(20, 40, 80), t_end=2.0, element=None):
     """The vortex across the interface at the FV spacings 5/levels[k]/... (particles at the
-    same spacing): hybrid, pure FV (the whole box in triangles) and pure SPH-ALE (the whole
-    box in particles) L1(rho), the hybrid's ratios to both, and the observed orders."""
+    same spacing): hybrid, pure FV (the whole box in the case's cells) and pure SPH-ALE (the
+    whole box in particles) L1(rho), the hybrid's ratios to both, and the observed orders.
+    ``element``: the cells' shape if not the case's triangles ("quad": as many cells as
+    particles at the same spacing; a right triangle is half a square, so the triangles hold
+    twice the particles' unknowns)."""
     from hybrid.studies.sph_ale import observed_order
 
     out = {"N": [], "hybrid": [], "fv": [], "sph_ale": []}
@@ -192,6 +195,8 @@ def vortex(levels=(20, 40, 80), t_end=2.0):
         raw["mesh"]["cells"] = [n, 2 * n]
         raw["particles"]["count"] = [n, 2 * n]
         raw["time"]["t_end"] = t_end
+        if element is not None:
+            raw["mesh"]["element"] = element
         h = run_case(raw, write=False)
         fv, sph = whole_box_cases(raw, [[0.0, 10.0], [0.0, 10.0]], [2 * n, 2 * n])
         out["N"].append(2 * n)
