@@ -485,6 +485,19 @@ def _fv_cylinder(ctx):
     return out
 
 
+def _fv_step(ctx):
+    """The Mach 3 forward-facing step (step_mach3_fv) at 1/80 and 1/160 to t = 4: the triple
+    point and the reflected shocks on the step and the top wall against the FV run at 1/320,
+    in units of each run's spacing; the density pictures one above the other."""
+    from hybrid.studies import step as S
+
+    fields = []
+    out = S.study(levels=(80, 160), fields=fields)
+    ctx.figure("Mach 3 step at t = 4, finite volumes at 1/80 and 1/160: density",
+               "step.png", lambda path: S.plot(fields, path))
+    return out
+
+
 def _cases(ctx, quick: bool):
     """Every shipped case with an exact solution, run to its end: its L1 errors and its
     conservation drift (conservative schemes: <= 1e-12)."""
@@ -517,6 +530,7 @@ STUDIES = {s.name: s for s in (
     Study("fv_vortex_period", _fv_vortex_period, False, "FV isentropic vortex, levels 1-3, t = 10"),
     Study("fv_drift", _fv_drift, True, "FV periodic unstructured, 1000 steps"),
     Study("fv_cylinder", _fv_cylinder, False, "FV Mach 3 cylinder stand-off, R/10, R/20, R/40, t = 40 R/U"),
+    Study("fv_step", _fv_step, False, "FV Mach 3 step, 1/80 and 1/160, t = 4, against 1/320"),
     Study("sph_findings", _sph_findings, True, "SPH: variable h, conservation, Fig. 3"),
     Study("sph_sod_table", _sph_sod_table, True, "SPH Sod table, 5 schemes"),
     Study("sph_neighbours", _sph_neighbours, True, "SPH 2D planar Sod, 8 (flow-carried and isotropic "
@@ -624,6 +638,9 @@ CHECKS: tuple[Check, ...] = (
           "fv_cylinder", "fv_finest_vs_billig_abs", "<=", 0.08, T + "within 8% of Billig's correlation"),
     Check(FV, "same, R/40: change of the stand-off over the last 5 R/U (settled by t = 40 R/U)",
           "fv_cylinder", "fv_40_settling", "<=", 0.005, T + "steady: <= 0.005 R"),
+    *(Check(FV, f"Mach 3 step (step_mach3_fv) at 1/{n}, t = 4: the reflected shocks on the step and the "
+                "top wall, largest distance from the 1/320 run, in dx", "fv_step", f"fv_{n}_reflected_max_dx",
+                "<=", 2.0, T + "within 2 dx") for n in (80, 160)),
     # particle schemes
     *(Check(SPH, f"Sod, {s} ({h} h): L1({f})", "sph_sod_table", f"{s}_{f}", "~", (v, 0.01), R)
       for (s, h), vals in SPH_SOD_TABLE.items() for f, v in zip(("density", "velocity", "pressure"), vals)),

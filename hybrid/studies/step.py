@@ -149,8 +149,9 @@ def compare(r, ref):
 
 def study(levels=(80, 160), particles=(), reference=None, fields=None):
     """FV at each spacing 1/n of ``levels`` and SPH-ALE at each of ``particles``, their
-    features and the features' distances from the reference in dx; ``max_dx`` per run is
-    the largest of them. ``fields``: a list that receives every run's field (for ``plot``)."""
+    features and the features' distances from the reference in dx; per run ``max_dx`` is
+    the largest of them, ``triple_max_dx`` that of the triple point's two coordinates,
+    ``reflected_max_dx`` that of the two reflected shocks. ``fields``: a list that receives every run's field (for ``plot``)."""
     ref = json.loads(Path(reference or REFERENCE).read_text())
     out = {f"reference_{k}": ref[k] for k in FEATURES}
     for kind, ns in (("fv", levels), ("sph_ale", particles)):
@@ -163,6 +164,8 @@ def study(levels=(80, 160), particles=(), reference=None, fields=None):
             out.update({f"{kind}_{n}_{k}": v for k, v in {**r, **d}.items()
                         if isinstance(v, (int, float))})
             out[f"{kind}_{n}_max_dx"] = max(abs(v) for v in d.values())
+            out[f"{kind}_{n}_triple_max_dx"] = max(abs(d["triple_x_dx"]), abs(d["triple_y_dx"]))
+            out[f"{kind}_{n}_reflected_max_dx"] = max(abs(d["step_x_dx"]), abs(d["top_x_dx"]))
     return out
 
 
