@@ -197,19 +197,44 @@ def bench_fv2d_accuracy(repeats=3, size="full"):
     t = 2). N = sqrt(cells / area); N* from the least-squares power law of L1 in N, the CPU
     time at N* from the power law of the times: the figure to compare with another code's
     (a structured grid's N = cells per unit length), fitted the same way."""
-    from hybrid.io.case import load_case
-    from hybrid.io.cases import find_case
-    from hybrid.studies.fv import MESHES, _vortex_of
+    from hybrid.studies.fv import MESHES
 
     levels, t_end = ((0, 1, 2), 10.0) if size == "full" else ((0, 1), 2.0)
+    overrides = [{"mesh.file": str(MESHES / f"vortex_periodic_tri_{level}.msh"),
+                  "time.t_end": t_end, "output.snapshots": 1} for level in levels]
+    return _vortex_accuracy("fv2d_accuracy", overrides, t_end, repeats)
+
+
+def bench_fv2d_accuracy_quad(repeats=3, size="full"):
+    """``fv2d_accuracy`` on periodic squares (N x N = 64^2, 96^2, 128^2 on [0, 10]^2;
+    'small': 32^2, 48^2 to t = 2) with MUSCL-Hancock at CFL 1.2 of the project's time step
+    dt = CFL |cell| / sum_f |lambda_f| |f|, which on a square is the Courant sum
+    (|u| + c + |v| + c) dt / dx = CFL / 2 = 0.6 (above time.check_cfl's guard of 1, which is
+    set for triangles; at CFL 1.6, a sum of 0.8, the run at 128^2 goes unstable). The same
+    scheme otherwise (HLLC, Venkatakrishnan), scored against exact cell averages."""
+    Ns, t_end = ((64, 96, 128), 10.0) if size == "full" else ((32, 48), 2.0)
+    overrides = [{"mesh.type": "rectangle", "mesh.cells": [n, n], "mesh.element": "quad",
+                  "mesh.bounds": [[0.0, 10.0], [0.0, 10.0]], "time.integrator": "hancock",
+                  "time.cfl": 1.2, "time.check_cfl": False, "time.t_end": t_end,
+                  "output.snapshots": 1} for n in Ns]
+    return _vortex_accuracy("fv2d_accuracy_quad", overrides, t_end, repeats)
+
+
+def _vortex_accuracy(name, overrides, t_end, repeats):
+    """The fits of ``fv2d_accuracy`` over runs of isentropic_vortex_fv with each of
+    ``overrides`` (one thread): L1(rho) against exact cell averages, process time, N*."""
+    from hybrid.io.case import load_case
+    from hybrid.io.cases import find_case
+    from hybrid.studies.fv import _vortex_of
+
     Ns, errors, times, steps, cells = [], [], [], [], []
-    for level in levels:
-        case = load_case(find_case("isentropic_vortex_fv"),
-                         {"mesh.file": str(MESHES / f"vortex_periodic_tri_{level}.msh"),
-                          "time.t_end": t_end, "output.snapshots": 1})
+    for over in overrides:
+        case = load_case(find_case("isentropic_vortex_fv"), over)
         t, k, loop = _loop_cpu(case, repeats, threads=1)
         m = loop.scheme.mesh
-        rho = _vortex_of(case).triangle_averages(m.points[m.cell_nodes], loop.t)["density"]
+        exact = _vortex_of(case)
+        average = exact.triangle_averages if m.cell_nodes.shape[1] == 3 else exact.polygon_averages
+        rho = average(m.points[m.cell_nodes], loop.t)["density"]
         times.append(t)
         steps.append(k)
         cells.append(m.n_cells)
@@ -219,7 +244,7 @@ def bench_fv2d_accuracy(repeats=3, size="full"):
     p = np.polyfit(np.log(Ns), np.log(errors), 1)
     n_star = float(np.exp((math.log(FV2D_TARGET_L1) - p[1]) / p[0]))
     q = np.polyfit(np.log(Ns), np.log(times), 1)
-    return {"benchmark": "fv2d_accuracy", "target_l1": FV2D_TARGET_L1, "t_end": t_end,
+    return {"benchmark": name, "target_l1": FV2D_TARGET_L1, "t_end": t_end,
             "order": float(-p[0]), "threads": 1, "N": Ns, "cells": cells, "steps": steps,
             "l1_density": errors, "cpu_seconds": times, "N_at_target": n_star,
             "cpu_seconds_at_target": float(np.exp(np.polyval(q, math.log(n_star)))),
@@ -509,7 +534,8 @@ def bench_hybrid2d(repeats=5, size="full"):
 
 
 BENCHMARKS = {"fv1d_hancock": bench_fv1d_hancock, "fv1d_accuracy": bench_fv1d_accuracy, "fv2d": bench_fv2d,
-              "fv2d_hancock": bench_fv2d_hancock, "fv2d_accuracy": bench_fv2d_accuracy}
+              "fv2d_hancock": bench_fv2d_hancock, "fv2d_accuracy": bench_fv2d_accuracy,
+              "fv2d_accuracy_quad": bench_fv2d_accuracy_quad}
 BENCHMARKS.update(sph2d=bench_sph2d, sph2d_neighbours=bench_sph2d_neighbours)
 BENCHMARKS.update(sph_ale2d=bench_sph_ale2d, hybrid2d=bench_hybrid2d)
 

@@ -183,3 +183,14 @@ def test_fv2d_accuracy_measures_the_vortex_study_l1():
     assert r["l1_density"][0] == vortex_run(0, t_end=2.0)["density"], r
     assert 1.8 <= r["order"] <= 2.3, r
     assert r["threads"] == 1 and min(r["cpu_seconds"]) > 0.0
+
+
+def test_fv2d_accuracy_on_squares_converges_at_second_order():
+    """bench fv2d_accuracy_quad ('small': 32^2 and 48^2 squares to t = 2, MUSCL-Hancock at a
+    Courant sum of 0.6): second order on the smooth vortex, against exact cell averages."""
+    from hybrid.bench import bench_fv2d_accuracy_quad
+
+    r = bench_fv2d_accuracy_quad(repeats=1, size="small")
+    assert r["cells"] == [32 * 32, 48 * 48], r
+    assert 1.8 <= r["order"] <= 2.6, r
+    assert r["threads"] == 1 and min(r["cpu_seconds"]) > 0.0
