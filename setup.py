@@ -8,5 +8,5 @@ setup(
     packages=find_packages(include=["hybrid*"]) + ["hybrid.cases", "hybrid.meshes"],
     package_dir={"hybrid.cases": "cases", "hybrid.meshes": "meshes"},
     package_data={"hybrid.cases": ["*.toml"], "hybrid.meshes": ["*.msh"],
-                  "hybrid.studies": ["data/*.csv"]},
+                  "hybrid.studies": ["data/*.csv", "data/*.json"]},
 )
