@@ -47,8 +47,16 @@ MESH_CASES = {
     "sedov_lagrangian": ("sedov_sph_ale_2d.toml", ["time.max_steps=25",
                                                    "scheme.transport=lagrangian"]),
     "kh_particles": ("kelvin_helmholtz_sph_ale.toml", ["time.max_steps=40"]),
+    # hybrid: cells shared by ranks, the particle region whole on each; the vortex across
+    # two interfaces (one through the periodic x axis) with SSP-RK2 and MUSCL-Hancock, and
+    # 3D Sod across a tetrahedra / particle interface
+    "vortex_hybrid": ("vortex_hybrid_2d.toml", ["time.max_steps=30"]),
+    "vortex_hybrid_hancock": ("vortex_hybrid_2d.toml", ["time.max_steps=30",
+                                                        "time.integrator=hancock"]),
+    "sod_hybrid_3d": ("sod_hybrid_3d.toml", ["time.max_steps=10"]),
 }
 PARTICLE_CASES = ("sedov_particles", "sedov_lagrangian", "kh_particles")
+HYBRID_CASES = ("vortex_hybrid", "vortex_hybrid_hancock", "sod_hybrid_3d")
 
 
 def hybrid_run(ranks, args, cwd, timeout=300):
@@ -65,17 +73,20 @@ def case_args(name, out):
 
 
 def assert_bitwise(a, b):
-    """Two checkpoints hold the same cells or particles (global ids) with the same w U (and
-    positions, smoothing lengths, ...), bit for bit, after the same time steps; the outflow
-    (a sum over ranks) agrees to round-off."""
+    """Two checkpoints hold the same cells or particles (global ids; a hybrid run both)
+    with the same w U (and positions, smoothing lengths, ...), bit for bit, after the same
+    time steps; the outflow (a sum over ranks) agrees to round-off."""
     ca, cb = read_checkpoint(a), read_checkpoint(b)
     assert ca.step == cb.step and ca.time == cb.time
     assert np.array_equal(ca.dt, cb.dt)
-    assert np.array_equal(ca.gid["points"], cb.gid["points"])
+    assert set(ca.gid) == set(cb.gid)
+    for name in ca.gid:
+        assert np.array_equal(ca.gid[name], cb.gid[name]), name
     for key, rows in ca.rows.items():
         if rows:
             assert np.array_equal(ca.state[key], cb.state[key]), key
-    scale = drift_scale(ca.state["wU"], 2)  # the run summary's scale of each total
+    wU = np.concatenate([ca.state[k] for k in ("wU", "c.wU", "p.wU") if k in ca.state])
+    scale = drift_scale(wU, wU.shape[1] - 2)  # the run summary's scale of each total
     assert np.all(np.abs(ca.state["outflow"] - cb.state["outflow"]) <= 1e-13 * scale)
 
 
@@ -90,8 +101,11 @@ def serial_runs(tmp_path_factory):
 
 #: (case, ranks) compared with the serial run: cells on 2 and 3 ranks; particles (one thread
 #: per rank) on 2, 3 and 4; 4 and 8 oversubscribed ranks on this 2-core machine
-SAME_AS_SERIAL = ([(n, k) for n in MESH_CASES if n not in PARTICLE_CASES for k in (2, 3)]
+SAME_AS_SERIAL = ([(n, k) for n in MESH_CASES if n not in PARTICLE_CASES + HYBRID_CASES
+                   for k in (2, 3)]
                   + [("sedov_particles", 2), ("sedov_lagrangian", 3), ("kh_particles", 4)]
+                  + [("vortex_hybrid", 2), ("vortex_hybrid", 3), ("vortex_hybrid_hancock", 3),
+                     ("sod_hybrid_3d", 2)]
                   + [("vortex_periodic", 4), ("vortex_periodic", 8), ("kh_particles", 8)])
 
 
@@ -114,6 +128,38 @@ def test_particles_restart_on_other_rank_counts(serial_runs, tmp_path):
         p = hybrid_run(ranks, args + steps(n), tmp_path)
         assert p.returncode == 4, p.stderr
     assert_bitwise(serial_runs / "kh_particles" / "checkpoint.h5", out / "checkpoint.h5")
+
+
+def test_hybrid_restart_on_other_rank_counts(serial_runs, tmp_path):
+    """The vortex across the interfaces: 15 steps on 2 ranks, 10 more on 3, the last 5 on
+    one process: the serial 30 steps bit for bit (cells and particles)."""
+    out = tmp_path / "run"
+    steps = lambda n: ["--set", f"time.max_steps={n}"]  # noqa: E731
+    for ranks, n, args in ((2, 15, case_args("vortex_hybrid", out)[:3]),
+                           (3, 25, ["--restart", str(out)]), (0, 30, ["--restart", str(out)])):
+        p = hybrid_run(ranks, args + steps(n), tmp_path)
+        assert p.returncode == 4, p.stderr
+    assert_bitwise(serial_runs / "vortex_hybrid" / "checkpoint.h5", out / "checkpoint.h5")
+
+
+def test_hybrid_snapshots_hold_each_cell_and_particle_once(serial_runs, tmp_path):
+    """A hybrid run on 3 ranks writes two PVTUs per snapshot (cells, particles) of one piece
+    per rank; together the pieces hold every cell and every particle once (by global id),
+    with the serial snapshot's fields bit for bit."""
+    p = hybrid_run(3, case_args("vortex_hybrid", tmp_path / "run"), tmp_path)
+    assert p.returncode == 4, p.stderr
+    snaps = {e.name: e.path for e in read_collection(tmp_path / "run")}
+    serial = {e.name: e.path for e in read_collection(serial_runs / "vortex_hybrid")}
+    assert set(snaps) == set(serial) == {"cells", "particles"}
+    for part, key, where in (("cells", "global_id", "cell_data"), ("particles", "gid", "point_data")):
+        s, s0 = read_vtu(snaps[part]), read_vtu(serial[part])
+        data, data0 = getattr(s, where), getattr(s0, where)
+        ids = data[key]
+        n0 = next(iter(data0.values())).shape[0]
+        assert np.array_equal(np.sort(ids), np.arange(n0)), part
+        order = np.argsort(ids)
+        for k, v in data0.items():
+            assert np.array_equal(data[k][order], v), (part, k)
 
 
 def test_particles_rebalance_as_they_move(tmp_path):

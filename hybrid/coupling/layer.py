@@ -368,10 +368,14 @@ class CouplingLayer:
         scatter_pair_fluxes(cp["i_live"], cp["j_live"], G, dU, dU.shape[0])
         self._receipts = (cp["cell_i"], cp["cell_j"], G)
 
-    def receipts_to_cells(self, pstate, dU_cells):
-        """Add what the coupling pairs delivered in the last particle rhs to the cells."""
+    def receipts_to_cells(self, pstate, dU_cells, rows=None):
+        """Add what the coupling pairs delivered in the last particle rhs to the cells;
+        ``rows``: the row of dU_cells of every cell of the layer's mesh, and past the last
+        cell, ``dU_cells.shape[0]`` for cells not held there (an MPI rank's, ``hybrid.mpi.hybrid``)."""
         if self._receipts is not None:
             ci, cj, G = self._receipts
+            if rows is not None:
+                ci, cj = rows[ci], rows[cj]
             scatter_pair_fluxes(ci, cj, G, dU_cells, dU_cells.shape[0])
 
     # -- closure over particles and interface cells -----------------------------------

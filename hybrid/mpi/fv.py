@@ -45,23 +45,27 @@ class DistributedFV(FiniteVolume):
         self.compute_seconds = 0.0
 
     @classmethod
-    def from_case(cls, case, law, comm):
+    def from_case(cls, case, law, comm, mesh=None):
+        """This rank's share of the case's mesh (``mesh``: the whole mesh, if built
+        already); ``global_rows`` are the rows of the whole mesh that its local rows are."""
         s = case["scheme"]
-        mesh = build_mesh(case)
+        mesh = build_mesh(case) if mesh is None else mesh
         owner = cell_owners(mesh, comm.size, comm)
         owned = owner == comm.rank
         layers = halo_layers(mesh, owned, 2)
         cells = np.concatenate([np.flatnonzero(owned), *layers])
         local, global_boundary = submesh(mesh, cells)
-        return cls(local, law, comm, int(owned.sum()), owner[cells[int(owned.sum()):]],
-                   global_boundary, flux=s["flux"], order=s["order"], limiter=s["limiter"],
-                   boundary=case["boundary"], venkatakrishnan_k=s["venkatakrishnan_k"],
-                   variables=s["variables"], hancock=case["time"]["integrator"] == "hancock")
+        scheme = cls(local, law, comm, int(owned.sum()), owner[cells[int(owned.sum()):]],
+                     global_boundary, flux=s["flux"], order=s["order"], limiter=s["limiter"],
+                     boundary=case["boundary"], venkatakrishnan_k=s["venkatakrishnan_k"],
+                     variables=s["variables"], hancock=case["time"]["integrator"] == "hancock")
+        scheme.global_rows = cells
+        return scheme
 
     # -- the stage -------------------------------------------------------------------------
-    def rhs(self, state, t, gradients=None):
+    def rhs(self, state, t, gradients=None, predicted=None):
         t0 = time.perf_counter()
-        out = super().rhs(state, t, gradients)
+        out = super().rhs(state, t, gradients, predicted)
         out["wU"][self.n_owned:] = 0.0  # halo rows are the owners' (after_stage)
         self.compute_seconds += time.perf_counter() - t0
         return out

@@ -15,5 +15,9 @@ def distributed_scheme(case: dict, law, comm):
         from hybrid.mpi.sph_ale import DistributedSPHALE
 
         return DistributedSPHALE.from_case(case, law, comm)
-    raise CaseError(f"scheme.name = '{name}' does not run on several MPI ranks yet ('fv' and "
-                    f"'sph-ale' do); run it without mpiexec")
+    if name == "hybrid":
+        from hybrid.mpi.hybrid import DistributedHybrid
+
+        return DistributedHybrid.from_case(case, law, comm)
+    raise CaseError(f"scheme.name = '{name}' does not run on several MPI ranks yet ('fv', "
+                    f"'sph-ale' and 'hybrid' do); run it without mpiexec")

@@ -92,7 +92,7 @@ class Hybrid(Scheme):
         cells_case, parts_case, cp = split_case(case)
         self.coupling_cfg = cp
         try:
-            self.cells = FiniteVolume.from_case(cells_case, law)
+            self.cells, view = self._build_cells(cells_case, law)
         except CaseError as e:
             for ctag, _, _ in cp["links"]:
                 if ctag and str(e).startswith(f"boundary.{ctag}: the mesh has no boundary"):
@@ -105,8 +105,8 @@ class Hybrid(Scheme):
         self.particles.tiled_volume = float(np.prod(np.diff(self.particles.bounds, axis=1)))
         self.particles.ordered = False  # the cell-scan order (``SPHALE.ordered``)
         case["scheme"]["particles"]["transport"] = parts_case["scheme"]["transport"]
-        check_tiling(self.cells, self.particles, cp, law.dim)
-        self.layer = CouplingLayer(self.cells, self.particles, cp["links"], cp["reconstruct"])
+        check_tiling(view, self.particles, cp, law.dim)
+        self.layer = CouplingLayer(view, self.particles, cp["links"], cp["reconstruct"])
         self.particles.coupling = self.layer
         self.dim = law.dim
 
@@ -114,12 +114,32 @@ class Hybrid(Scheme):
     def from_case(cls, case, law):
         return cls(case, law)
 
+    def _build_cells(self, cells_case, law):
+        """(the cells' scheme, the cells as the coupling layer sees them): here the same
+        (an MPI rank's hybrid sees the whole mesh through its layer, ``hybrid.mpi.hybrid``)."""
+        cells = FiniteVolume.from_case(cells_case, law)
+        return cells, cells
+
+    # -- the hand-over between the regions (an MPI rank's hybrid overrides these) ---------
+    def _cell_ghosts(self, ps):
+        """The interface faces' ghost states from the particles (``CouplingLayer.cell_ghosts``)."""
+        self.layer.cell_ghosts(ps)
+
+    def _set_layer_cells(self, ps, W, G, Wh):
+        """The cells' stage (states, limited gradients, Hancock prediction) to the layer, for
+        the particles ``ps`` (None: before the particles exist)."""
+        self.layer.set_cells(W, G, Wh)
+
+    def _receipts_to_cells(self, ps, dU):
+        """What the coupling pairs delivered to the cells, added to their rates dU."""
+        self.layer.receipts_to_cells(ps, dU)
+
     # -- state ---------------------------------------------------------------------------
     def initial_state(self, primitive_at):
         cs = self.cells.initial_state(primitive_at)
-        self.layer.set_cells(self.cells.cell_primitives(cs), None)
+        self._set_layer_cells(None, self.cells.cell_primitives(cs), None, None)
         ps = self.particles.initial_state(primitive_at)
-        self.layer.cell_ghosts(ps)
+        self._cell_ghosts(ps)
         state = _join(cs, ps)
         state["outflow"] = np.zeros(self.law.nvar)
         return state
@@ -136,14 +156,14 @@ class Hybrid(Scheme):
         half a step ahead, W + dt/2 W_t, which the buffers take in the particles' predictor."""
         cs = _sub(state, CELLS)
         ps = _sub(state, PARTS)
-        self.layer.cell_ghosts(ps)
+        self._cell_ghosts(ps)
         W = self.cells.cell_primitives(cs)
         Wh = None
         if predict and self.cells.hancock:
             G, Wh = self.cells._muscl(W, 0.5 * self.cells.dt, True)
         else:
             G = self.cells.limited_gradients(W) if self.layer.reconstruct else None
-        self.layer.set_cells(W, G, Wh)
+        self._set_layer_cells(ps, W, G, Wh)
         return cs, G, Wh
 
     def prepare_step(self, state, t, dt):
@@ -158,7 +178,7 @@ class Hybrid(Scheme):
         ps = _sub(state, PARTS)
         rp = self.particles.rhs(ps, t)
         rc = self.cells.rhs(cs, t, gradients=G if self.cells.order == 2 else None, predicted=Wh)
-        self.layer.receipts_to_cells(ps, rc["wU"])
+        self._receipts_to_cells(ps, rc["wU"])
         out = _join(rc, rp)
         out["outflow"] = rc["outflow"] + rp["outflow"]
         return out
@@ -220,9 +240,10 @@ class Hybrid(Scheme):
         cs, ps = _sub(state, CELLS), _sub(state, PARTS)
         self._stage_cells(state)
         ec = self.cells.l1_errors(cs, exact, t)
+        mesh = self.layer.cells.mesh  # the whole mesh (an MPI rank's cells hold a part)
         ep = (self.particles.cell_average_l1(ps, exact, t)
               if self.dim == 1 and hasattr(exact, "riemann") else self.particles.l1_errors(ps, exact, t))
-        vc = float(self.cells.volumes.sum())
+        vc = float(mesh.volumes.sum())
         m = self.particles.scored(ps)
         vp = float(np.asarray(self.particles.weights(ps))[m].sum())
         out = {k: (vc * ec[k] + vp * ep[k]) / (vc + vp) for k in ec}
@@ -232,7 +253,7 @@ class Hybrid(Scheme):
 
     def diagnostics(self, state):
         d = self.particles.diagnostics(_sub(state, PARTS))
-        d["cells"] = int(self.cells.mesh.n_cells)
+        d["cells"] = int(self.layer.cells.mesh.n_cells)
         return d
 
     # -- the guard and checkpoints --------------------------------------------------------
@@ -274,6 +295,9 @@ class Hybrid(Scheme):
         particles' configuration is taken with the cells' state staged, as the next step
         does first."""
         self._stage_cells(state)
+        return self._checkpoint_arrays(state)
+
+    def _checkpoint_arrays(self, state):
         ps = _sub(state, PARTS)
         out = {**prefixed(CELLS, self.cells.checkpoint_arrays(_sub(state, CELLS))),
                **prefixed(PARTS, self.particles.checkpoint_arrays(ps))}
