@@ -47,6 +47,8 @@ MESH_CASES = {
     "sedov_lagrangian": ("sedov_sph_ale_2d.toml", ["time.max_steps=25",
                                                    "scheme.transport=lagrangian"]),
     "kh_particles": ("kelvin_helmholtz_sph_ale.toml", ["time.max_steps=40"]),
+    # ghost walls on every side of a closed box, Lagrangian particles (no periodic axis)
+    "box_walls": ("closed_box_sph_ale_2d.toml", ["time.max_steps=40"]),
     # hybrid: cells shared by ranks, the particle region whole on each; the vortex across
     # two interfaces (one through the periodic x axis) with SSP-RK2 and MUSCL-Hancock, and
     # 3D Sod across a tetrahedra / particle interface
@@ -55,7 +57,7 @@ MESH_CASES = {
                                                         "time.integrator=hancock"]),
     "sod_hybrid_3d": ("sod_hybrid_3d.toml", ["time.max_steps=10"]),
 }
-PARTICLE_CASES = ("sedov_particles", "sedov_lagrangian", "kh_particles")
+PARTICLE_CASES = ("sedov_particles", "sedov_lagrangian", "kh_particles", "box_walls")
 HYBRID_CASES = ("vortex_hybrid", "vortex_hybrid_hancock", "sod_hybrid_3d")
 
 
@@ -88,6 +90,8 @@ def assert_bitwise(a, b):
     wU = np.concatenate([ca.state[k] for k in ("wU", "c.wU", "p.wU") if k in ca.state])
     scale = drift_scale(wU, wU.shape[1] - 2)  # the run summary's scale of each total
     assert np.all(np.abs(ca.state["outflow"] - cb.state["outflow"]) <= 1e-13 * scale)
+    if "wall_impulse" in ca.state:  # per wall, booked by the rank of each image's source
+        assert np.all(np.abs(ca.state["wall_impulse"] - cb.state["wall_impulse"]) <= 1e-13 * scale)
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +107,8 @@ def serial_runs(tmp_path_factory):
 #: per rank) on 2, 3 and 4; 4 and 8 oversubscribed ranks on this 2-core machine
 SAME_AS_SERIAL = ([(n, k) for n in MESH_CASES if n not in PARTICLE_CASES + HYBRID_CASES
                    for k in (2, 3)]
-                  + [("sedov_particles", 2), ("sedov_lagrangian", 3), ("kh_particles", 4)]
+                  + [("sedov_particles", 2), ("sedov_lagrangian", 3), ("kh_particles", 4),
+                     ("box_walls", 3)]
                   + [("vortex_hybrid", 2), ("vortex_hybrid", 3), ("vortex_hybrid_hancock", 3),
                      ("sod_hybrid_3d", 2)]
                   + [("vortex_periodic", 4), ("vortex_periodic", 8), ("kh_particles", 8)])
@@ -160,6 +165,32 @@ def test_hybrid_snapshots_hold_each_cell_and_particle_once(serial_runs, tmp_path
         order = np.argsort(ids)
         for k, v in data0.items():
             assert np.array_equal(data[k][order], v), (part, k)
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_free_stream_closure_across_ranks(ranks, tmp_path):
+    """Lagrangian Sedov with the free-stream closure, solved by one conjugate-gradient
+    iteration across ranks (``hybrid.mpi.closure``): its dot products are sums over ranks,
+    so the particles agree with the serial run to round-off, not bit for bit: after 25
+    steps every x and w U within 1e-12 of its column's largest magnitude, the same time
+    steps to 1e-12; conservation to round-off."""
+    sets = ["--set", "time.max_steps=25", "--set", "scheme.transport=lagrangian",
+            "--set", "scheme.correction=free_stream"]
+    runs = {}
+    for k in (0, ranks):
+        out = tmp_path / f"r{k}"
+        p = hybrid_run(k, [str(CASES / "sedov_sph_ale_2d.toml"), "--out", str(out), *sets], tmp_path)
+        assert p.returncode == 4, p.stderr
+        runs[k] = read_checkpoint(out / "checkpoint.h5")
+        drift = json.loads((out / "summary.json").read_text())["drift"]
+        assert max(drift.values()) <= 1e-12, drift
+    a, b = runs[0], runs[ranks]
+    assert a.step == b.step == 25
+    assert np.all(np.abs(a.dt - b.dt) <= 1e-12 * a.dt)
+    assert np.array_equal(a.gid["points"], b.gid["points"])
+    for key in ("x", "wU"):
+        scale = np.abs(a.state[key]).max(axis=0)
+        assert np.all(np.abs(a.state[key] - b.state[key]) <= 1e-12 * scale), key
 
 
 def test_particles_rebalance_as_they_move(tmp_path):

@@ -16,8 +16,10 @@ sums differently).
                         rebuilt; when the pair counts of the ranks differ by more than
                         ``REBALANCE_ABOVE`` (max / mean), the boxes are cut again
 
-Supported: constant smoothing lengths, a periodic box, no walls, no open sides, no
-free-stream correction (its closure is a global solve); other cases stop with one line.
+Supported: constant smoothing lengths, periodic sides and ghost walls (the wall impulse
+booked by the rank owning each image's source), the free-stream closure (solved across
+ranks, ``hybrid.mpi.closure``: equal to the serial run to round-off, not bit for bit); no
+open sides, no weak walls; other cases stop with one line.
 """
 from __future__ import annotations
 
@@ -37,6 +39,8 @@ HALO_SUPPORTS = 4.0
 REBALANCE_ABOVE = 1.05
 #: the per-particle arrays an integrator stage changes (copied to the halo after each stage)
 STAGED = ("x", "wU", "w")
+#: run-level arrays that each rank books for its owned particles (summed over ranks)
+RANK_TOTALS = ("outflow", "booked", "wall_impulse")
 
 
 class DistributedSPHALE(SPHALE):
@@ -58,12 +62,10 @@ class DistributedSPHALE(SPHALE):
         why = []
         if self.variable_h:
             why.append("particles.smoothing = 'variable'")
-        if not self.box.periodic.all():
-            why.append("a non-periodic axis (periodic boxes only)")
-        if self.bnd.sides or self._walls:
-            why.append("walls or open sides")
-        if self.correction != "none":
-            why.append(f"scheme.correction = '{self.correction}'")
+        if self.bnd.sides:
+            why.append("open sides (their buffers are created and removed per rank set)")
+        if self._walls and not self.ghost_walls:
+            why.append("weak walls")
         if why:
             raise CaseError(f"sph-ale on several MPI ranks does not support {', '.join(why)} "
                             "yet; run it without mpiexec")
@@ -139,7 +141,7 @@ class DistributedSPHALE(SPHALE):
 
     def _rank_totals(self, local, whole):
         """Run-level arrays that are sums over ranks (outflow, booked): rank 0's."""
-        for key in ("outflow", "booked"):
+        for key in RANK_TOTALS:
             if key in whole:
                 v = np.asarray(whole[key], dtype=np.float64)
                 local[key] = v.copy() if self.comm.root else np.zeros_like(v)
@@ -162,6 +164,22 @@ class DistributedSPHALE(SPHALE):
                 out[key][halo] = 0.0  # the owners' (after_stage)
         self.compute_seconds += time.perf_counter() - t0
         return out
+
+    def _counted_images(self, cfg):
+        """The images of owned particles: each wall receipt is booked by one rank (an
+        image's receipts, from the particles within a support of it, all lie within the
+        halo of its source's rank: the same sum as the serial run's)."""
+        return self.owned[cfg.src]
+
+    def _close_pair_vectors(self, pi, pj, A, r, fixed, mu0, walls):
+        """The free-stream closure solved across ranks (``hybrid.mpi.closure``): the owned
+        rows are this rank's unknowns, the halo rows the owners' values."""
+        from hybrid.mpi.closure import close_pair_vectors_across
+
+        owned = np.zeros(r.shape[0], dtype=bool)
+        owned[:self.owned.shape[0]] = self.owned
+        return close_pair_vectors_across(self.comm, self.halo.exchange, owned, pi, pj, A, r,
+                                         fixed, mu0)
 
     def after_stage(self, state, t):
         super().after_stage(state, t)
@@ -285,7 +303,7 @@ class DistributedSPHALE(SPHALE):
 
     def checkpoint_state(self, state):
         out = self._owned_state(state)
-        for key in ("outflow", "booked"):
+        for key in RANK_TOTALS:
             if key in out:
                 out[key] = self.comm.sum(np.asarray(out[key], dtype=np.float64))
         return out

@@ -1177,13 +1177,18 @@ class SPHALE(ParticleScheme):
                 nodes, pi, pj, A, r, fixed = self.coupling.closure_graph(cfg, pi, pj, A, r, fixed)
             mu0 = self._mu if self._mu is not None and self._mu.shape == r.shape else None
             walls = (cfg.wall[0], cfg.wall[2]) if cfg.wall is not None else None
-            mu, self.closure_iterations, self.closure_residual = close_pair_vectors(
-                pi, pj, A, r, fixed, mu0, walls=walls)
+            mu, self.closure_iterations, self.closure_residual = self._close_pair_vectors(
+                pi, pj, A, r, fixed, mu0, walls)
             self._mu = mu
             cfg.mu = np.ascontiguousarray(mu[:cfg.n_all] if nodes is None else mu[nodes])
             if self.coupling is not None:
                 self.coupling.closed(cfg, mu)
         return cfg.mu
+
+    def _close_pair_vectors(self, pi, pj, A, r, fixed, mu0, walls):
+        """(mu, iterations, residual) of ``close_pair_vectors`` (an MPI rank solves across
+        ranks, ``hybrid.mpi.closure``)."""
+        return close_pair_vectors(pi, pj, A, r, fixed, mu0, walls=walls)
 
     def transport_velocity(self, state, t, W=None) -> np.ndarray:
         """v0 (n, dim) of the state's particles (fluid and buffers), with the approach to a
@@ -1309,7 +1314,11 @@ class SPHALE(ParticleScheme):
         dw_ = accw.sum(axis=0) if self.integrate_w else None
         impulse = np.zeros((len(self._walls), nvar))
         if cfg.images:
-            np.add.at(impulse, cfg.img_wall, dU[n:])
+            counted = self._counted_images(cfg)
+            if counted is None:
+                np.add.at(impulse, cfg.img_wall, dU[n:])
+            else:
+                np.add.at(impulse, cfg.img_wall[counted], dU[n:][counted])
         if cfg.wall is not None and cfg.wall[0].size:
             wp, wk, wA = cfg.wall
             if corrected:
@@ -1368,6 +1377,11 @@ class SPHALE(ParticleScheme):
         if self.coupling is not None and self.coupling.W_half is not None:
             self.coupling.buffer_states(self.coupling.view(cfg), Wh, half=True)
         return cfg.mirror_states(Wh[:cfg.n])
+
+    def _counted_images(self, cfg):
+        """The mirror images whose receipts the wall impulse books (None: all; an MPI rank
+        books those of its owned particles, ``hybrid.mpi.sph_ale``)."""
+        return None
 
     def reference_rhs(self, state, t):
         """The same rates through the generic pair machinery (``PairSet`` arrays, per-pair
