@@ -167,30 +167,62 @@ def test_hybrid_snapshots_hold_each_cell_and_particle_once(serial_runs, tmp_path
             assert np.array_equal(data[k][order], v), (part, k)
 
 
-@pytest.mark.parametrize("ranks", [2, 3])
-def test_free_stream_closure_across_ranks(ranks, tmp_path):
-    """Lagrangian Sedov with the free-stream closure, solved by one conjugate-gradient
-    iteration across ranks (``hybrid.mpi.closure``): its dot products are sums over ranks,
-    so the particles agree with the serial run to round-off, not bit for bit: after 25
-    steps every x and w U within 1e-12 of its column's largest magnitude, the same time
-    steps to 1e-12; conservation to round-off."""
-    sets = ["--set", "time.max_steps=25", "--set", "scheme.transport=lagrangian",
-            "--set", "scheme.correction=free_stream"]
+#: particle cases with the free-stream closure (solved across ranks: equal to serial to
+#: round-off): Lagrangian Sedov; the subsonic channel (characteristic sides, the
+#: nonreflecting outlet); the Mach 3 step (inflow, weak walls with the step's corner,
+#: buffers created at the inlet); the Mach 3 cylinder (a curved weak wall)
+ROUNDOFF_CASES = {
+    "sedov_free_stream": ("sedov_sph_ale_2d.toml", ["time.max_steps=25",
+                          "scheme.transport=lagrangian", "scheme.correction=free_stream"]),
+    "channel_open_sides": ("channel_subsonic_sph_ale.toml", ["time.max_steps=20"]),
+    "step_weak_walls": ("step_mach3_sph_ale.toml", ["time.max_steps=30"]),
+    "cylinder_weak_wall": ("cylinder_mach3_sph_ale.toml", ["time.max_steps=30"]),
+    # variable h: a particle at the edge of a rank's set lacks neighbours, asks for a wider
+    # search, and the set's h are solved again from their last values (round-off)
+    "sedov_variable_h": ("sedov_sph_ale_2d.toml", ["time.max_steps=20",
+                         "scheme.transport=lagrangian", "particles.smoothing=variable"]),
+}
+
+
+@pytest.mark.parametrize("name,ranks", [("sedov_free_stream", 2), ("sedov_free_stream", 3),
+                                        ("channel_open_sides", 3), ("step_weak_walls", 3),
+                                        ("cylinder_weak_wall", 2), ("sedov_variable_h", 2)])
+def test_free_stream_closure_across_ranks(name, ranks, tmp_path):
+    """The free-stream closure solved by one conjugate-gradient iteration across ranks
+    (``hybrid.mpi.closure``): its dot products are sums over ranks, so the particles agree
+    with the serial run to round-off, not bit for bit (variable h too: ROUNDOFF_CASES): every
+    x, w U (and h) within 1e-12 of its
+    column's largest magnitude, the same particles (global ids, buffers created at an inlet
+    included), the same time steps to 1e-12; conservation to round-off."""
+    case, sets = ROUNDOFF_CASES[name]
     runs = {}
     for k in (0, ranks):
         out = tmp_path / f"r{k}"
-        p = hybrid_run(k, [str(CASES / "sedov_sph_ale_2d.toml"), "--out", str(out), *sets], tmp_path)
+        args = [str(CASES / case), "--out", str(out), *(a for v in sets for a in ("--set", v))]
+        p = hybrid_run(k, args, tmp_path)
         assert p.returncode == 4, p.stderr
         runs[k] = read_checkpoint(out / "checkpoint.h5")
         drift = json.loads((out / "summary.json").read_text())["drift"]
         assert max(drift.values()) <= 1e-12, drift
     a, b = runs[0], runs[ranks]
-    assert a.step == b.step == 25
+    assert a.step == b.step
     assert np.all(np.abs(a.dt - b.dt) <= 1e-12 * a.dt)
     assert np.array_equal(a.gid["points"], b.gid["points"])
-    for key in ("x", "wU"):
+    assert np.array_equal(a.state["kind"], b.state["kind"])
+    for key in ("x", "wU", "h"):
         scale = np.abs(a.state[key]).max(axis=0)
         assert np.all(np.abs(a.state[key] - b.state[key]) <= 1e-12 * scale), key
+    assert np.array_equal(a.state["counts"], b.state["counts"])  # created, removed
+
+
+def test_gas_at_rest_in_a_curved_box_across_ranks(tmp_path):
+    """Disordered particles at rest in a curved container with weak walls, on 2 ranks: the
+    closure across ranks keeps the gas at rest to round-off (L1 against the rest state)."""
+    p = hybrid_run(2, [str(CASES / "rest_curved_box_sph_ale_2d.toml"), "--out",
+                       str(tmp_path / "run"), "--set", "time.max_steps=20"], tmp_path)
+    assert p.returncode == 4, p.stderr
+    errors = json.loads((tmp_path / "run" / "summary.json").read_text())["l1_errors"]
+    assert max(errors.values()) <= 1e-12, errors
 
 
 def test_particles_rebalance_as_they_move(tmp_path):
@@ -290,7 +322,7 @@ def test_bench_breakdown(tmp_path):
 
 @pytest.mark.parametrize("case", ["sod_sph_ale_2d.toml", "sod_hybrid.toml", "sod_fv.toml"])
 def test_unsupported_cases_say_they_run_serially(case, tmp_path):
-    """Particle cases with walls, open sides or variable h, hybrid and 1D cases: one line."""
+    """Particle cases with open sides and moving particles, 1D meshes (FV and hybrid): one line."""
     p = hybrid_run(2, [str(CASES / case), "--out", str(tmp_path / "a")], tmp_path)
     assert p.returncode == 2
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("hybrid: error:")]

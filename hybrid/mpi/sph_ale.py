@@ -16,10 +16,13 @@ sums differently).
                         rebuilt; when the pair counts of the ranks differ by more than
                         ``REBALANCE_ABOVE`` (max / mean), the boxes are cut again
 
-Supported: constant smoothing lengths, periodic sides and ghost walls (the wall impulse
-booked by the rank owning each image's source), the free-stream closure (solved across
-ranks, ``hybrid.mpi.closure``: equal to the serial run to round-off, not bit for bit); no
-open sides, no weak walls; other cases stop with one line.
+Supported: constant smoothing lengths; periodic sides; ghost walls (the wall impulse booked
+by the rank owning each image's source) and weak walls (the fluxes of owned particles);
+open sides with Eulerian particles (each rank books the crossings of its owned particles and
+creates the buffers in its box, ids rank by rank: ``_follow_changes``); the free-stream
+closure (solved across ranks, ``hybrid.mpi.closure``: equal to the serial run to round-off,
+not bit for bit); variable h (each rank solves its set's h: round-off, docs/mpi.md). Open
+sides with moving particles stop with one line.
 """
 from __future__ import annotations
 
@@ -28,7 +31,7 @@ import numpy as np
 from hybrid.errors import CaseError
 from hybrid.mpi.halo import HaloPlan
 from hybrid.mpi.partition import box_distance, box_owner, rcb_boxes
-from hybrid.particles.population import per_particle_keys
+from hybrid.particles.population import FLUID, per_particle_keys
 from hybrid.schemes.base import Violation, column_sums
 from hybrid.schemes.sph_ale import SPHALE
 from hybrid.ale import resolve_transport
@@ -40,7 +43,7 @@ REBALANCE_ABOVE = 1.05
 #: the per-particle arrays an integrator stage changes (copied to the halo after each stage)
 STAGED = ("x", "wU", "w")
 #: run-level arrays that each rank books for its owned particles (summed over ranks)
-RANK_TOTALS = ("outflow", "booked", "wall_impulse")
+RANK_TOTALS = ("outflow", "booked", "wall_impulse", "counts")
 
 
 class DistributedSPHALE(SPHALE):
@@ -60,12 +63,9 @@ class DistributedSPHALE(SPHALE):
 
     def setup_ranks(self, comm):
         why = []
-        if self.variable_h:
-            why.append("particles.smoothing = 'variable'")
-        if self.bnd.sides:
-            why.append("open sides (their buffers are created and removed per rank set)")
-        if self._walls and not self.ghost_walls:
-            why.append("weak walls")
+        if self.bnd.sides and self.moves:
+            why.append("open sides with moving particles (the particles created there would "
+                       "not get the serial run's ids and order)")
         if why:
             raise CaseError(f"sph-ale on several MPI ranks does not support {', '.join(why)} "
                             "yet; run it without mpiexec")
@@ -143,7 +143,7 @@ class DistributedSPHALE(SPHALE):
         """Run-level arrays that are sums over ranks (outflow, booked): rank 0's."""
         for key in RANK_TOTALS:
             if key in whole:
-                v = np.asarray(whole[key], dtype=np.float64)
+                v = np.asarray(whole[key])
                 local[key] = v.copy() if self.comm.root else np.zeros_like(v)
         return local
 
@@ -179,7 +179,7 @@ class DistributedSPHALE(SPHALE):
         owned = np.zeros(r.shape[0], dtype=bool)
         owned[:self.owned.shape[0]] = self.owned
         return close_pair_vectors_across(self.comm, self.halo.exchange, owned, pi, pj, A, r,
-                                         fixed, mu0)
+                                         fixed, mu0, walls=walls)
 
     def after_stage(self, state, t):
         super().after_stage(state, t)
@@ -187,8 +187,31 @@ class DistributedSPHALE(SPHALE):
             if key in state:
                 self.halo.exchange(state[key])
 
+    def _counted_rows(self, state):
+        return self.owned
+
+    def _creates_here(self, x_new):
+        return box_owner(self.box.wrap(x_new), self.boxes) == self.comm.rank
+
+    def _follow_changes(self, before, state):
+        """After the open sides removed and created buffers (``SPHALE._update_buffers``,
+        each rank those of its box): the owned rows of the new set, and the created
+        particles' ids made unique across ranks (rank by rank from the run's next id; every
+        rank takes part, one all-gather per step)."""
+        start = int(before["next_gid"][0])
+        created = np.flatnonzero(state["gid"] >= start)
+        counts = self.comm.allgather(int(created.size))
+        if state["gid"] is not before["gid"]:
+            self.owned = np.isin(state["gid"], before["gid"][self.owned]) | (state["gid"] >= start)
+        if sum(counts):
+            gid = state["gid"].copy()
+            gid[created] = start + sum(counts[:self.comm.rank]) + np.arange(created.size)
+            state = dict(state, gid=gid, next_gid=np.array([start + sum(counts)], dtype=np.int64))
+        return state
+
     def between_steps(self, state, t):
-        state = super().between_steps(state, t)
+        before = state
+        state = self._follow_changes(before, super().between_steps(state, t))
         pairs = self._pair_counts(state)
         own = float(pairs[self.owned].sum())
         mean = self.comm.sum(own) / self.comm.size
@@ -223,7 +246,7 @@ class DistributedSPHALE(SPHALE):
         return state["wU"][self.owned]
 
     def totals(self, state):
-        return self.comm.sum(column_sums(state["wU"], self.owned))
+        return self.comm.sum(column_sums(state["wU"], self.owned & (state["kind"] == FLUID)))
 
     def total_outflow(self, state):
         return self.comm.sum(np.asarray(state["outflow"], dtype=np.float64))
@@ -272,7 +295,10 @@ class DistributedSPHALE(SPHALE):
 
     def diagnostics(self, state):
         kind = state["kind"][self.owned]
+        counts = self.comm.sum(np.asarray(state["counts"], dtype=np.float64))
         return {"fluid_particles": int(self.comm.sum(float((kind == 0).sum()))),
+                "buffer_particles": int(self.comm.sum(float((kind != 0).sum()))),
+                "created": int(counts[0]), "removed": int(counts[1]),
                 "ranks": self.comm.size, "rebalances": self.rebalances,
                 "migrated": int(self.comm.sum(float(self.migrated))),
                 "max_imbalance": max((b for _, b in self.imbalance[1:]), default=1.0)}
@@ -305,7 +331,8 @@ class DistributedSPHALE(SPHALE):
         out = self._owned_state(state)
         for key in RANK_TOTALS:
             if key in out:
-                out[key] = self.comm.sum(np.asarray(out[key], dtype=np.float64))
+                total = self.comm.sum(np.asarray(out[key], dtype=np.float64))
+                out[key] = np.asarray(total).astype(np.asarray(out[key]).dtype)
         return out
 
     def checkpoint_arrays(self, state):

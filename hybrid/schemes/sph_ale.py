@@ -1319,10 +1319,14 @@ class SPHALE(ParticleScheme):
                 np.add.at(impulse, cfg.img_wall, dU[n:])
             else:
                 np.add.at(impulse, cfg.img_wall[counted], dU[n:][counted])
+        counted = self._counted_rows(state)  # the particles whose receipts this process books
         if cfg.wall is not None and cfg.wall[0].size:
             wp, wk, wA = cfg.wall
             if corrected:
                 wA = corrected_wall_vectors(wp, wA, mu)
+            if counted is not None:  # an MPI rank: the walls of its owned particles
+                own = counted[wp]
+                wp, wk, wA = wp[own], wk[own], np.ascontiguousarray(wA[own])
             wall_fluxes(wp, wk, wA, W_all, self._vwall, self.params, dU, impulse,
                         dw_ if self.integrate_w else np.zeros(1), self.integrate_w)
         fixed = cfg.fixed
@@ -1333,7 +1337,8 @@ class SPHALE(ParticleScheme):
             self.coupling.exchange(cfg, W_all, grad, gc, v0_all, dU)
             buffers = np.setdiff1d(buffers, coupled, assume_unique=True)
             dU[coupled] = 0.0
-        out = {"wU": dU, "outflow": column_sums(dU, buffers) + column_sums(impulse)}
+        booked = buffers if counted is None else buffers[counted[buffers]]
+        out = {"wU": dU, "outflow": column_sums(dU, booked) + column_sums(impulse)}
         if self._walls:
             out["wall_impulse"] = impulse
         dU[buffers] = 0.0
@@ -1472,17 +1477,25 @@ class SPHALE(ParticleScheme):
         fluid = kind == FLUID
         D = zone_depth(x, cfg.geo.h[:cfg.n], fluid, self.bnd.sides, self.kernel.support)
         to_buffer, to_fluid, remove, nx, ns, new_side = plan_update(x, v0, kind, self.bnd.sides, D)
+        here = self._creates_here(nx)
+        if here is not None:
+            nx, ns = nx[here], ns[here]
         if not (to_buffer.size or to_fluid.size or remove.any() or nx.shape[0]):
             return state
+        counted = self._counted_rows(state)
+        if counted is not None:  # what the rank books: its own particles' changes
+            to_buffer_c, to_fluid_c = to_buffer[counted[to_buffer]], to_fluid[counted[to_fluid]]
+        else:
+            to_buffer_c, to_fluid_c = to_buffer, to_fluid
         wU = state["wU"].copy()
         kind = kind.copy()
         side = state["side"].copy()
-        booked_out = column_sums(wU[to_buffer])
+        booked_out = column_sums(wU[to_buffer_c])
         kind[to_buffer] = BUFFER
         side[to_buffer] = new_side[to_buffer]
         vol = cfg.geo.w[to_fluid]  # the gather volume the buffer had
         wU[to_fluid] = self.law.prim_to_cons(W[to_fluid]) * vol[:, None]
-        booked_in = column_sums(wU[to_fluid])
+        booked_in = column_sums(wU[to_fluid_c])
         kind[to_fluid] = FLUID
         side[to_fluid] = -1
         new = dict(state, wU=wU, kind=kind, side=side)
@@ -1498,7 +1511,7 @@ class SPHALE(ParticleScheme):
         if remove.any():
             new = select(new, ~remove)
             counts = new["counts"].copy()
-            counts[1] += int(remove.sum())
+            counts[1] += int((remove if counted is None else remove & counted).sum())
             new["counts"] = counts
         m = nx.shape[0]
         if m:
@@ -1512,6 +1525,16 @@ class SPHALE(ParticleScheme):
         self._cfg = None
         self._prim = None
         return new
+
+    def _counted_rows(self, state):
+        """The particles whose crossings and removals this process books (None: all; an MPI
+        rank its owned ones, ``hybrid.mpi.sph_ale``)."""
+        return None
+
+    def _creates_here(self, x_new):
+        """Which of the new buffers at x_new (M, dim) this process creates (None: all; an MPI
+        rank those in its box)."""
+        return None
 
     # -- views and output ----------------------------------------------------------------
     def points(self, state):
