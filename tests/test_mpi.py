@@ -49,6 +49,10 @@ MESH_CASES = {
     "kh_particles": ("kelvin_helmholtz_sph_ale.toml", ["time.max_steps=40"]),
     # ghost walls on every side of a closed box, Lagrangian particles (no periodic axis)
     "box_walls": ("closed_box_sph_ale_2d.toml", ["time.max_steps=40"]),
+    # open sides with moving particles: 1D Noh (an inflow creating particles, a wall), 2D
+    # Sod (Lagrangian, frozen ends), constant h
+    "noh_created": ("noh_sph_ale.toml", ["time.max_steps=200", "particles.smoothing=constant"]),
+    "sod_2d_open": ("sod_sph_ale_2d.toml", ["time.max_steps=60", "particles.smoothing=constant"]),
     # hybrid: cells shared by ranks, the particle region whole on each; the vortex across
     # two interfaces (one through the periodic x axis) with SSP-RK2 and MUSCL-Hancock, and
     # 3D Sod across a tetrahedra / particle interface
@@ -57,7 +61,8 @@ MESH_CASES = {
                                                         "time.integrator=hancock"]),
     "sod_hybrid_3d": ("sod_hybrid_3d.toml", ["time.max_steps=10"]),
 }
-PARTICLE_CASES = ("sedov_particles", "sedov_lagrangian", "kh_particles", "box_walls")
+PARTICLE_CASES = ("sedov_particles", "sedov_lagrangian", "kh_particles", "box_walls",
+                  "noh_created", "sod_2d_open")
 HYBRID_CASES = ("vortex_hybrid", "vortex_hybrid_hancock", "sod_hybrid_3d")
 
 
@@ -108,7 +113,7 @@ def serial_runs(tmp_path_factory):
 SAME_AS_SERIAL = ([(n, k) for n in MESH_CASES if n not in PARTICLE_CASES + HYBRID_CASES
                    for k in (2, 3)]
                   + [("sedov_particles", 2), ("sedov_lagrangian", 3), ("kh_particles", 4),
-                     ("box_walls", 3)]
+                     ("box_walls", 3), ("noh_created", 3), ("sod_2d_open", 2)]
                   + [("vortex_hybrid", 2), ("vortex_hybrid", 3), ("vortex_hybrid_hancock", 3),
                      ("sod_hybrid_3d", 2)]
                   + [("vortex_periodic", 4), ("vortex_periodic", 8), ("kh_particles", 8)])
@@ -181,12 +186,17 @@ ROUNDOFF_CASES = {
     # search, and the set's h are solved again from their last values (round-off)
     "sedov_variable_h": ("sedov_sph_ale_2d.toml", ["time.max_steps=20",
                          "scheme.transport=lagrangian", "particles.smoothing=variable"]),
+    # Lagrangian particles through the open channel: created at the inlet and on the sides
+    # of several ranks, their ids those of the serial run
+    "channel_lagrangian": ("channel_subsonic_sph_ale.toml", ["time.max_steps=20",
+                           "scheme.transport=lagrangian"]),
 }
 
 
 @pytest.mark.parametrize("name,ranks", [("sedov_free_stream", 2), ("sedov_free_stream", 3),
                                         ("channel_open_sides", 3), ("step_weak_walls", 3),
-                                        ("cylinder_weak_wall", 2), ("sedov_variable_h", 2)])
+                                        ("cylinder_weak_wall", 2), ("sedov_variable_h", 2),
+                                        ("channel_lagrangian", 4)])
 def test_free_stream_closure_across_ranks(name, ranks, tmp_path):
     """The free-stream closure solved by one conjugate-gradient iteration across ranks
     (``hybrid.mpi.closure``): its dot products are sums over ranks, so the particles agree
@@ -209,8 +219,11 @@ def test_free_stream_closure_across_ranks(name, ranks, tmp_path):
     assert np.all(np.abs(a.dt - b.dt) <= 1e-12 * a.dt)
     assert np.array_equal(a.gid["points"], b.gid["points"])
     assert np.array_equal(a.state["kind"], b.state["kind"])
+    dim = a.state["x"].shape[1]
     for key in ("x", "wU", "h"):
         scale = np.abs(a.state[key]).max(axis=0)
+        if key == "wU":  # the momentum components share the largest momentum's magnitude
+            scale[1:1 + dim] = np.linalg.norm(a.state[key][:, 1:1 + dim], axis=1).max()
         assert np.all(np.abs(a.state[key] - b.state[key]) <= 1e-12 * scale), key
     assert np.array_equal(a.state["counts"], b.state["counts"])  # created, removed
 
@@ -320,9 +333,9 @@ def test_bench_breakdown(tmp_path):
     assert "speedup=" in p.stdout and "cluster_efficiency=" in p.stdout
 
 
-@pytest.mark.parametrize("case", ["sod_sph_ale_2d.toml", "sod_hybrid.toml", "sod_fv.toml"])
+@pytest.mark.parametrize("case", ["sod_sph.toml", "sod_hybrid.toml", "sod_fv.toml"])
 def test_unsupported_cases_say_they_run_serially(case, tmp_path):
-    """Particle cases with open sides and moving particles, 1D meshes (FV and hybrid): one line."""
+    """Classical SPH, 1D meshes (FV and hybrid): one line."""
     p = hybrid_run(2, [str(CASES / case), "--out", str(tmp_path / "a")], tmp_path)
     assert p.returncode == 2
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("hybrid: error:")]

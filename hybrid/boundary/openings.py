@@ -226,20 +226,21 @@ def fluid_gradients(x, W, offsets, index, period, rows, fluid, out):
                 out[k, v, a] = g[a, v]
 
 
-def zone_depth(x, h, fluid, sides, support, margin=0.1) -> np.ndarray:
+def zone_depth(x, h, fluid, sides, support, margin=0.1, reduce_max=float) -> np.ndarray:
     """Per side the buffer depth D: (1 + margin) times two kernel supports of the largest h
     among the fluid particles within reach of the side, plus one spacing. Two supports: the
     buffers that the fluid sees (one support deep) then have complete neighbourhoods, so their
     B_i and gather volumes are those of the medium, not of a truncated cloud; the spacing
-    keeps it so between a removal or creation and the next."""
+    keeps it so between a removal or creation and the next. ``reduce_max``: the maximum of a
+    value over every process (an MPI rank passes its owned fluid and the max over ranks)."""
     D = np.empty(len(sides))
     hf = h[fluid]
+    hmax = reduce_max(float(hf.max()) if hf.size else 0.0)
     for k, s in enumerate(sides):
         d = -s.depth(x[fluid])
-        hmax = float(hf.max()) if hf.size else 0.0
         near = d < 2.0 * support * hmax * (1.0 + margin)
-        hk = float(hf[near].max()) if near.any() else hmax
-        D[k] = 2.0 * (1.0 + margin) * support * hk + s.spacing
+        hk = reduce_max(float(hf[near].max()) if near.any() else -np.inf)
+        D[k] = 2.0 * (1.0 + margin) * support * (hk if hk > -np.inf else hmax) + s.spacing
     return D
 
 
@@ -259,7 +260,10 @@ def _columns(x, s: OpenSide) -> np.ndarray:
 def plan_update(x, v0, kind, sides, D):
     """What changes between steps: (to_buffer: fluid indices now beyond a side; to_fluid:
     buffer indices back inside; remove (N,) bool: buffers deeper than D; new buffers:
-    positions (M, dim), sides (M,); the side of every particle after the change (N,))."""
+    positions (M, dim), sides (M,); the side of every particle after the change (N,); the
+    order key of each new buffer (M, 4): (side, 0 or 1 (a column moving in or an empty
+    one), the column, the step out), whose lexicographic order is the order of the list:
+    a process that creates a part of them can place its part in the whole list)."""
     dim = x.shape[1]
     new_side = assign_sides(x, sides)
     fluid = kind == FLUID
@@ -269,7 +273,7 @@ def plan_update(x, v0, kind, sides, D):
     to_buffer = np.flatnonzero(fluid & (new_side >= 0) & free)
     to_fluid = np.flatnonzero((kind == BUFFER) & (new_side < 0))
     remove = np.zeros(x.shape[0], dtype=bool)
-    new_x, new_s = [], []
+    new_x, new_s, new_key = [], [], []
     for k, s in enumerate(sides):
         if s.code == COUPLED:
             continue
@@ -288,23 +292,28 @@ def plan_update(x, v0, kind, sides, D):
         inward = (v0[mine[outer]] @ s.normal) < 0.0
         for q in outer[inward]:
             depth, p = float(d[q]), x[mine[q]].copy()
+            step = 0
             while depth + s.spacing <= D[k]:
                 p = p + s.spacing * s.normal
                 depth += s.spacing
                 new_x.append(p.copy())
                 new_s.append(k)
+                new_key.append((k, 0, int(cols[q]), step))
+                step += 1
         # empty columns: a fresh column of buffers at the lattice positions
         lattice = _side_columns(s, dim)
         empty = ~np.isin(_columns(lattice, s), cols)
         m = int(math.floor(D[k] / s.spacing))
-        for p0 in lattice[empty]:
+        for c, p0 in zip(np.flatnonzero(empty), lattice[empty]):
             for j in range(m):
                 p = p0.copy()
                 p[s.axis] = s.coord + s.sign * (j + 0.5) * s.spacing
                 new_x.append(p)
                 new_s.append(k)
+                new_key.append((k, 1, int(c), j))
     return (to_buffer, to_fluid, remove, np.array(new_x).reshape(-1, dim),
-            np.array(new_s, dtype=np.int8), new_side)
+            np.array(new_s, dtype=np.int8), new_side,
+            np.array(new_key, dtype=np.int64).reshape(-1, 4))
 
 
 def _side_columns(s: OpenSide, dim):

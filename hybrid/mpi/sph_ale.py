@@ -18,11 +18,10 @@ sums differently).
 
 Supported: constant smoothing lengths; periodic sides; ghost walls (the wall impulse booked
 by the rank owning each image's source) and weak walls (the fluxes of owned particles);
-open sides with Eulerian particles (each rank books the crossings of its owned particles and
-creates the buffers in its box, ids rank by rank: ``_follow_changes``); the free-stream
-closure (solved across ranks, ``hybrid.mpi.closure``: equal to the serial run to round-off,
-not bit for bit); variable h (each rank solves its set's h: round-off, docs/mpi.md). Open
-sides with moving particles stop with one line.
+open sides (each rank books the crossings of its owned particles and creates the buffers
+in its box, with the serial run's ids: ``_follow_changes``); the free-stream closure (solved
+across ranks, ``hybrid.mpi.closure``: equal to the serial run to round-off, not bit for
+bit); variable h (each rank solves its set's h: round-off, docs/mpi.md).
 """
 from __future__ import annotations
 
@@ -31,6 +30,7 @@ import numpy as np
 from hybrid.errors import CaseError
 from hybrid.mpi.halo import HaloPlan
 from hybrid.mpi.partition import box_distance, box_owner, rcb_boxes
+from hybrid.boundary.openings import zone_depth
 from hybrid.particles.population import FLUID, per_particle_keys
 from hybrid.schemes.base import Violation, column_sums
 from hybrid.schemes.sph_ale import SPHALE
@@ -63,9 +63,6 @@ class DistributedSPHALE(SPHALE):
 
     def setup_ranks(self, comm):
         why = []
-        if self.bnd.sides and self.moves:
-            why.append("open sides with moving particles (the particles created there would "
-                       "not get the serial run's ids and order)")
         if why:
             raise CaseError(f"sph-ale on several MPI ranks does not support {', '.join(why)} "
                             "yet; run it without mpiexec")
@@ -193,20 +190,35 @@ class DistributedSPHALE(SPHALE):
     def _creates_here(self, x_new):
         return box_owner(self.box.wrap(x_new), self.boxes) == self.comm.rank
 
+    def _zone_depth(self, x, h, fluid):
+        return zone_depth(x, h, fluid & self.owned, self.bnd.sides, self.kernel.support,
+                          reduce_max=self.comm.max)
+
     def _follow_changes(self, before, state):
         """After the open sides removed and created buffers (``SPHALE._update_buffers``,
         each rank those of its box): the owned rows of the new set, and the created
-        particles' ids made unique across ranks (rank by rank from the run's next id; every
-        rank takes part, one all-gather per step)."""
+        particles' ids, those of the serial run: every rank's order keys of its new buffers
+        (``plan_update``) gathered, sorted as the serial list, the ids given in that order
+        from the run's next id (every rank takes part, one all-gather per step)."""
         start = int(before["next_gid"][0])
         created = np.flatnonzero(state["gid"] >= start)
-        counts = self.comm.allgather(int(created.size))
+        keys = getattr(self, "_created_keys", None)
+        self._created_keys = None
+        mine = keys if created.size else np.zeros((0, 4), dtype=np.int64)
+        if mine.shape[0] != created.size:
+            raise RuntimeError("created particles without their order keys")
+        every = self.comm.allgather(mine)
         if state["gid"] is not before["gid"]:
             self.owned = np.isin(state["gid"], before["gid"][self.owned]) | (state["gid"] >= start)
-        if sum(counts):
+        total = sum(k.shape[0] for k in every)
+        if total:
+            K = np.concatenate(every)
+            place = np.empty(total, dtype=np.int64)
+            place[np.lexsort(K.T[::-1])] = np.arange(total)  # the serial list's order
+            first = sum(k.shape[0] for k in every[:self.comm.rank])
             gid = state["gid"].copy()
-            gid[created] = start + sum(counts[:self.comm.rank]) + np.arange(created.size)
-            state = dict(state, gid=gid, next_gid=np.array([start + sum(counts)], dtype=np.int64))
+            gid[created] = start + place[first:first + created.size]
+            state = dict(state, gid=gid, next_gid=np.array([start + total], dtype=np.int64))
         return state
 
     def between_steps(self, state, t):

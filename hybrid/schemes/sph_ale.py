@@ -1475,11 +1475,13 @@ class SPHALE(ParticleScheme):
         x = state["x"]
         kind = state["kind"]
         fluid = kind == FLUID
-        D = zone_depth(x, cfg.geo.h[:cfg.n], fluid, self.bnd.sides, self.kernel.support)
-        to_buffer, to_fluid, remove, nx, ns, new_side = plan_update(x, v0, kind, self.bnd.sides, D)
+        D = self._zone_depth(x, cfg.geo.h[:cfg.n], fluid)
+        to_buffer, to_fluid, remove, nx, ns, new_side, keys = plan_update(x, v0, kind,
+                                                                          self.bnd.sides, D)
         here = self._creates_here(nx)
         if here is not None:
-            nx, ns = nx[here], ns[here]
+            nx, ns, keys = nx[here], ns[here], keys[here]
+        self._created_keys = keys  # the order keys of what the next lines append
         if not (to_buffer.size or to_fluid.size or remove.any() or nx.shape[0]):
             return state
         counted = self._counted_rows(state)
@@ -1530,6 +1532,11 @@ class SPHALE(ParticleScheme):
         """The particles whose crossings and removals this process books (None: all; an MPI
         rank its owned ones, ``hybrid.mpi.sph_ale``)."""
         return None
+
+    def _zone_depth(self, x, h, fluid):
+        """The buffer zone depth of every open side (``zone_depth``; an MPI rank's over all
+        ranks)."""
+        return zone_depth(x, h, fluid, self.bnd.sides, self.kernel.support)
 
     def _creates_here(self, x_new):
         """Which of the new buffers at x_new (M, dim) this process creates (None: all; an MPI
