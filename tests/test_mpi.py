@@ -129,27 +129,17 @@ def test_same_answer_as_serial(name, ranks, serial_runs, tmp_path):
     assert max(drift.values()) <= 1e-12, drift
 
 
-def test_particles_restart_on_other_rank_counts(serial_runs, tmp_path):
-    """Kelvin-Helmholtz: 20 steps on 2 ranks, 10 more on 3, the last 10 on one process."""
+@pytest.mark.parametrize("name,steps", [("kh_particles", (20, 30, 40)),
+                                        ("vortex_hybrid", (15, 25, 30))])
+def test_particles_restart_on_other_rank_counts(name, steps, serial_runs, tmp_path):
+    """Kelvin-Helmholtz particles and the hybrid vortex (cells and particles): the first
+    steps on 2 ranks, more on 3, the last on one process: the serial run bit for bit."""
     out = tmp_path / "run"
-    steps = lambda n: ["--set", f"time.max_steps={n}"]  # noqa: E731
-    for ranks, n, args in ((2, 20, case_args("kh_particles", out)[:3]),
-                           (3, 30, ["--restart", str(out)]), (0, 40, ["--restart", str(out)])):
-        p = hybrid_run(ranks, args + steps(n), tmp_path)
+    for ranks, n, args in zip((2, 3, 0), steps, (case_args(name, out)[:3], ["--restart", str(out)],
+                                                  ["--restart", str(out)])):
+        p = hybrid_run(ranks, args + ["--set", f"time.max_steps={n}"], tmp_path)
         assert p.returncode == 4, p.stderr
-    assert_bitwise(serial_runs / "kh_particles" / "checkpoint.h5", out / "checkpoint.h5")
-
-
-def test_hybrid_restart_on_other_rank_counts(serial_runs, tmp_path):
-    """The vortex across the interfaces: 15 steps on 2 ranks, 10 more on 3, the last 5 on
-    one process: the serial 30 steps bit for bit (cells and particles)."""
-    out = tmp_path / "run"
-    steps = lambda n: ["--set", f"time.max_steps={n}"]  # noqa: E731
-    for ranks, n, args in ((2, 15, case_args("vortex_hybrid", out)[:3]),
-                           (3, 25, ["--restart", str(out)]), (0, 30, ["--restart", str(out)])):
-        p = hybrid_run(ranks, args + steps(n), tmp_path)
-        assert p.returncode == 4, p.stderr
-    assert_bitwise(serial_runs / "vortex_hybrid" / "checkpoint.h5", out / "checkpoint.h5")
+    assert_bitwise(serial_runs / name / "checkpoint.h5", out / "checkpoint.h5")
 
 
 def test_hybrid_snapshots_hold_each_cell_and_particle_once(serial_runs, tmp_path):

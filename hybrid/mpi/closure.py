@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid.pairs.closure import _walls_apply, corrected_wall_vectors, weighted_laplacian
+from hybrid.pairs.closure import (_walls_apply, closure_weights, corrected_wall_vectors,
+                                  weighted_laplacian)
 
 
 def _cg(comm, exchange, apply, b, x, inv, free, tol, maxiter):
@@ -60,18 +61,9 @@ def close_pair_vectors_across(comm, exchange, owned, pi, pj, A, r, fixed, mu0=No
     place for every local pair. Returns (mu (n, dim), iterations, max over all ranks of
     |sum_j A'_ij (+ A'_k)| over owned free rows)."""
     n, dim = r.shape
-    phi = np.sqrt((A * A).sum(axis=1))
-    diag = np.zeros(n)
-    np.add.at(diag, pi, phi)
-    np.add.at(diag, pj, phi)
-    if walls is not None and walls[0].size:
-        wi, wA = walls
-        wa = np.sqrt((wA * wA).sum(axis=1))
-        wn = np.ascontiguousarray(wA / np.where(wa > 0.0, wa, 1.0)[:, None])
-        wdiag = np.zeros((n, dim))
-        np.add.at(wdiag, wi, wa[:, None] * wn * wn)
-    else:
-        walls = None
+    phi, diag, walls = closure_weights(pi, pj, A, n, dim, walls)
+    if walls is not None:
+        wi, wA, wa, wn, wdiag = walls
     has_walls = comm.any(walls is not None)
     fixed = fixed | (diag == 0.0)
     free = ~fixed & owned

@@ -177,6 +177,24 @@ def corrected_wall_vectors(wi, wA, mu):
     return wA + (a * (mu[wi] * n).sum(axis=1))[:, None] * n
 
 
+def closure_weights(pi, pj, A, n, dim, walls=None):
+    """(phi, diag, walls) of the closure system over n points: phi_ij = |A_ij|, the diagonal
+    of L, diag_i = sum_j phi_ij (n,), and with weak-wall vectors ``walls`` = (wi, wA):
+    (wi, wA, |A_k|, n_k = A_k / |A_k|, the diagonal of D (n, dim)), else None."""
+    phi = np.sqrt((A * A).sum(axis=1))
+    diag = np.zeros(n)
+    np.add.at(diag, pi, phi)
+    np.add.at(diag, pj, phi)
+    if walls is None or not walls[0].size:
+        return phi, diag, None
+    wi, wA = walls
+    wa = np.sqrt((wA * wA).sum(axis=1))
+    wn = np.ascontiguousarray(wA / np.where(wa > 0.0, wa, 1.0)[:, None])
+    wdiag = np.zeros((n, dim))
+    np.add.at(wdiag, wi, wa[:, None] * wn * wn)
+    return phi, diag, (wi, wA, wa, wn, wdiag)
+
+
 def close_pair_vectors(pi, pj, A, r, fixed, mu0=None, rtol=1e-15, maxiter=5000, walls=None):
     """Free-stream correction of the pair vectors (in place): A_ij <- A_ij + |A_ij| (mu_i - mu_j).
 
@@ -193,18 +211,10 @@ def close_pair_vectors(pi, pj, A, r, fixed, mu0=None, rtol=1e-15, maxiter=5000, 
     Returns (mu, iterations, final max |sum_j A'_ij (+ A'_k)| over non-fixed particles).
     """
     n, dim = r.shape
-    phi = np.sqrt((A * A).sum(axis=1))
-    diag = np.zeros((n, 1))
-    np.add.at(diag[:, 0], pi, phi)
-    np.add.at(diag[:, 0], pj, phi)
-    if walls is not None and walls[0].size:
-        wi, wA = walls
-        wa = np.sqrt((wA * wA).sum(axis=1))
-        wn = np.ascontiguousarray(wA / np.where(wa > 0.0, wa, 1.0)[:, None])
-        wdiag = np.zeros((n, dim))
-        np.add.at(wdiag, wi, wa[:, None] * wn * wn)
-    else:
-        walls = None
+    phi, diag, walls = closure_weights(pi, pj, A, n, dim, walls)
+    diag = diag[:, None]
+    if walls is not None:
+        wi, wA, wa, wn, wdiag = walls
     # a node without a pair of non-zero |A| has nothing to correct: it counts as fixed
     fixed = fixed | (diag[:, 0] == 0.0)
     free = ~fixed
