@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid.errors import CaseError
 from hybrid.mpi.halo import HaloPlan
 from hybrid.mpi.partition import box_distance, box_owner, rcb_boxes
 from hybrid.boundary.openings import zone_depth
@@ -62,11 +61,8 @@ class DistributedSPHALE(SPHALE):
         return scheme
 
     def setup_ranks(self, comm):
-        why = []
-        if why:
-            raise CaseError(f"sph-ale on several MPI ranks does not support {', '.join(why)} "
-                            "yet; run it without mpiexec")
         self.comm = comm
+        self._created_keys = None  # order keys of the buffers created in the last step
         self.boxes = None
         self.owned = None
         self.halo = None
@@ -202,8 +198,7 @@ class DistributedSPHALE(SPHALE):
         from the run's next id (every rank takes part, one all-gather per step)."""
         start = int(before["next_gid"][0])
         created = np.flatnonzero(state["gid"] >= start)
-        keys = getattr(self, "_created_keys", None)
-        self._created_keys = None
+        keys, self._created_keys = self._created_keys, None
         mine = keys if created.size else np.zeros((0, 4), dtype=np.int64)
         if mine.shape[0] != created.size:
             raise RuntimeError("created particles without their order keys")
