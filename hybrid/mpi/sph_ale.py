@@ -158,12 +158,6 @@ class DistributedSPHALE(SPHALE):
         self.compute_seconds += time.perf_counter() - t0
         return out
 
-    def _counted_images(self, cfg):
-        """The images of owned particles: each wall receipt is booked by one rank (an
-        image's receipts, from the particles within a support of it, all lie within the
-        halo of its source's rank: the same sum as the serial run's)."""
-        return self.owned[cfg.src]
-
     def _close_pair_vectors(self, pi, pj, A, r, fixed, mu0, walls):
         """The free-stream closure solved across ranks (``hybrid.mpi.closure``): the owned
         rows are this rank's unknowns, the halo rows the owners' values."""
@@ -181,6 +175,9 @@ class DistributedSPHALE(SPHALE):
                 self.halo.exchange(state[key])
 
     def _counted_rows(self, state):
+        """The owned particles: each receipt is booked by one rank (an image's receipts, from
+        the particles within a support of it, all lie in the halo of its source's rank: the
+        serial sum)."""
         return self.owned
 
     def _creates_here(self, x_new):

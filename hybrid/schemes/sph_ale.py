@@ -1313,13 +1313,13 @@ class SPHALE(ParticleScheme):
         n = cfg.n
         dw_ = accw.sum(axis=0) if self.integrate_w else None
         impulse = np.zeros((len(self._walls), nvar))
+        counted = self._counted_rows(state)  # the particles whose receipts this process books
         if cfg.images:
-            counted = self._counted_images(cfg)
             if counted is None:
                 np.add.at(impulse, cfg.img_wall, dU[n:])
-            else:
-                np.add.at(impulse, cfg.img_wall[counted], dU[n:][counted])
-        counted = self._counted_rows(state)  # the particles whose receipts this process books
+            else:  # an MPI rank: the images of its owned particles
+                own = counted[cfg.src]
+                np.add.at(impulse, cfg.img_wall[own], dU[n:][own])
         if cfg.wall is not None and cfg.wall[0].size:
             wp, wk, wA = cfg.wall
             if corrected:
@@ -1382,11 +1382,6 @@ class SPHALE(ParticleScheme):
         if self.coupling is not None and self.coupling.W_half is not None:
             self.coupling.buffer_states(self.coupling.view(cfg), Wh, half=True)
         return cfg.mirror_states(Wh[:cfg.n])
-
-    def _counted_images(self, cfg):
-        """The mirror images whose receipts the wall impulse books (None: all; an MPI rank
-        books those of its owned particles, ``hybrid.mpi.sph_ale``)."""
-        return None
 
     def reference_rhs(self, state, t):
         """The same rates through the generic pair machinery (``PairSet`` arrays, per-pair
@@ -1529,8 +1524,9 @@ class SPHALE(ParticleScheme):
         return new
 
     def _counted_rows(self, state):
-        """The particles whose crossings and removals this process books (None: all; an MPI
-        rank its owned ones, ``hybrid.mpi.sph_ale``)."""
+        """The particles whose receipts (buffers, walls, images of ghost walls), crossings and
+        removals this process books (None: all; an MPI rank its owned ones,
+        ``hybrid.mpi.sph_ale``)."""
         return None
 
     def _zone_depth(self, x, h, fluid):
