@@ -66,8 +66,6 @@ class DistributedHybrid(Hybrid):
         # and for the layer's "no cell" index n
         self._owned_row = np.full(n + 1, rows.shape[0], dtype=np.int64)
         self._owned_row[rows[:cells.n_owned]] = np.arange(cells.n_owned)
-        self._owned = np.zeros(n, dtype=bool)
-        self._owned[rows[:cells.n_owned]] = True
         self._hosts = None  # (host cells of the layer, the owned ones, their local rows)
         return cells, CellsView(mesh, law, cells.W_inflow.shape[1])
 
@@ -87,7 +85,7 @@ class DistributedHybrid(Hybrid):
         hosts = self.layer.hosts(ps)
         if self._hosts is None or self._hosts[0] is not hosts:
             used = np.unique(hosts)
-            mine = used[self._owned[used]]
+            mine = used[self._owned_row[used] < self.cells.n_owned]
             self._hosts = (hosts, mine, self._owned_row[mine])
         return self._hosts[1], self._hosts[2]
 
