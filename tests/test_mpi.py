@@ -364,10 +364,10 @@ def test_error_on_one_rank_ends_all(tmp_path):
     blocked.mkdir()
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 2, err
-    # stripped: Open MPI's forwarding of rank 1's stderr, interleaved with its own MPI_Abort
-    # notice, can put a space before the line (seen once in a CI run)
-    lines = [ln.strip() for ln in err.splitlines() if ln.strip().startswith("hybrid: error:")]
-    assert len(lines) == 1 and "run_00003.r00001.vtu" in lines[0], err
+    # read from "hybrid: error:" on: Open MPI's forwarding of rank 1's stderr, interleaved with
+    # its own MPI_Abort notice, can put a space or a stray byte before the line (seen in CI)
+    lines = [ln[ln.index("hybrid: error:"):] for ln in err.splitlines() if "hybrid: error:" in ln]
+    assert len(lines) == 1 and "snapshots/run_00003.r00001.vtu' Is a directory" in lines[0], err
 
 
 def test_sigterm_stops_every_rank_with_a_checkpoint(tmp_path):
