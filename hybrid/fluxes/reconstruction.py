@@ -181,7 +181,7 @@ def extrapolated_ghost_map(st: Stencil, faces: np.ndarray):
 
 # --------------------------------------------------------------------------- gradients
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def stencil_value(W, Wg, m, v):
     """Variable v of stencil entry m: cell m (m >= 0) or ghost -1-m (m < 0)."""
     if m >= 0:
@@ -189,24 +189,33 @@ def stencil_value(W, Wg, m, v):
     return Wg[-1 - m, v]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def ls_gradient_cell(offsets, nbr, wd, Minv, W, Wg, i, grad):
     """grad[i, v, :] <- M_i^-1 sum_k w_k d_k (W_k[v] - W_i[v]) for every v (W_k = Wg[-1-nbr]
-    for ghosts); index-based, for parallel loops."""
+    for ghosts); index-based, for parallel loops. The stencil entries are the outer loop
+    (each neighbour's row read once, every variable from it): a loop over variables
+    outside, reading the cell-or-ghost entry per variable, ran 10x slower."""
     nvar = W.shape[1]
     dim = wd.shape[1]
     for v in range(nvar):
-        b0 = 0.0
-        b1 = 0.0
-        b2 = 0.0
-        wi = W[i, v]
-        for k in range(offsets[i], offsets[i + 1]):
-            dv = stencil_value(W, Wg, nbr[k], v) - wi
-            b0 += wd[k, 0] * dv
-            if dim > 1:
-                b1 += wd[k, 1] * dv
-            if dim > 2:
-                b2 += wd[k, 2] * dv
+        for a in range(dim):
+            grad[i, v, a] = 0.0
+    for k in range(offsets[i], offsets[i + 1]):
+        m = nbr[k]
+        if m >= 0:
+            for v in range(nvar):
+                dv = W[m, v] - W[i, v]
+                for a in range(dim):
+                    grad[i, v, a] += wd[k, a] * dv
+        else:
+            for v in range(nvar):
+                dv = Wg[-1 - m, v] - W[i, v]
+                for a in range(dim):
+                    grad[i, v, a] += wd[k, a] * dv
+    for v in range(nvar):
+        b0 = grad[i, v, 0]
+        b1 = grad[i, v, 1] if dim > 1 else 0.0
+        b2 = grad[i, v, 2] if dim > 2 else 0.0
         for a in range(dim):
             s = Minv[i, a, 0] * b0
             if dim > 1:
@@ -248,56 +257,65 @@ def ls_gradient(st: Stencil, W, Wghost=None, out=None) -> np.ndarray:
 
 # --------------------------------------------------------------------------- limiters
 
-@njit(cache=True, inline="always")
-def stencil_range(offsets, nbr, W, Wg, i, v):
-    """(min, max) of variable v over cell i and its stencil (ghosts included)."""
-    wmin = W[i, v]
-    wmax = wmin
+@njit(cache=True)
+def stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax):
+    """wmin[v], wmax[v] <- the range of every variable v over cell i and its stencil
+    (ghosts included); the stencil entries the outer loop (``ls_gradient_cell``)."""
+    nvar = W.shape[1]
+    for v in range(nvar):
+        wmin[v] = W[i, v]
+        wmax[v] = W[i, v]
     for k in range(offsets[i], offsets[i + 1]):
-        wk = stencil_value(W, Wg, nbr[k], v)
-        wmax = max(wmax, wk)
-        wmin = min(wmin, wk)
-    return wmin, wmax
+        m = nbr[k]
+        for v in range(nvar):
+            wk = W[m, v] if m >= 0 else Wg[-1 - m, v]
+            wmax[v] = max(wmax[v], wk)
+            wmin[v] = min(wmin[v], wk)
 
 
-@njit(cache=True, inline="always")
-def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, v):
-    """min_k phi(W_k - W_i, grad W_i . d_k) of variable v in cell i (phi =
-    ``phi_by_index(kind)``); faces with |den| not above ``noise_floor`` do not limit."""
+@njit(cache=True)
+def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin, wmax, alpha):
+    """alpha[v] <- min_k phi(W_k - W_i, grad W_i . d_k) of every variable v in cell i (phi =
+    ``phi_by_index(kind)``); faces with |den| not above ``noise_floor`` do not limit.
+    Scratch: wmin, wmax (nvar,)."""
+    nvar = W.shape[1]
     dim = d.shape[1]
-    wi = W[i, v]
-    wmin, wmax = stencil_range(offsets, nbr, W, Wg, i, v)
-    tol = noise_floor(wi, wmin, wmax)
-    a = 1.0
+    stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax)
+    for v in range(nvar):
+        alpha[v] = 1.0
     for k in range(offsets[i], offsets[i + 1]):
-        dw = stencil_value(W, Wg, nbr[k], v) - wi
-        den = 0.0
-        for c in range(dim):
-            den += grad[i, v, c] * d[k, c]
-        if abs(den) > tol:
-            a = min(a, phi_by_index(kind, dw, den, eps2[i]))
-    return a
+        m = nbr[k]
+        for v in range(nvar):
+            wi = W[i, v]
+            dw = (W[m, v] if m >= 0 else Wg[-1 - m, v]) - wi
+            den = 0.0
+            for c in range(dim):
+                den += grad[i, v, c] * d[k, c]
+            if abs(den) > noise_floor(wi, wmin[v], wmax[v]):
+                alpha[v] = min(alpha[v], phi_by_index(kind, dw, den, eps2[i]))
 
 
-@njit(cache=True, inline="always")
-def bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, v):
-    """min_k ``bounded_phi`` of variable v in cell i for the faces k (den = grad W_i . r_k),
-    the range over i and its neighbours (ghosts included): the Barth-Jespersen /
-    Venkatakrishnan factor."""
+@njit(cache=True)
+def bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin, wmax, alpha):
+    """alpha[v] <- min_k ``bounded_phi`` of every variable v in cell i for the faces k
+    (den = grad W_i . r_k), the range over i and its neighbours (ghosts included): the
+    Barth-Jespersen / Venkatakrishnan factor. Scratch: wmin, wmax (nvar,)."""
+    nvar = W.shape[1]
     dim = r.shape[1]
-    wi = W[i, v]
-    wmin, wmax = stencil_range(offsets, nbr, W, Wg, i, v)
-    tol = noise_floor(wi, wmin, wmax)
-    a = 1.0
+    stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax)
+    for v in range(nvar):
+        alpha[v] = 1.0
     for k in range(offsets[i], offsets[i + 1]):
-        den = 0.0
-        for c in range(dim):
-            den += grad[i, v, c] * r[k, c]
-        a = min(a, bounded_phi(kind, wi, wmin, wmax, den, tol, eps2[i]))
-    return a
+        for v in range(nvar):
+            wi = W[i, v]
+            den = 0.0
+            for c in range(dim):
+                den += grad[i, v, c] * r[k, c]
+            tol = noise_floor(wi, wmin[v], wmax[v])
+            alpha[v] = min(alpha[v], bounded_phi(kind, wi, wmin[v], wmax[v], den, tol, eps2[i]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def characteristic_direction(G, W, i, n):
     """n <- the unit vector along grad ln rho + grad ln p of cell i (the normal of a shock,
     contact or rarefaction through it), the x axis where that vanishes (1D: n = 1)."""
@@ -317,14 +335,14 @@ def characteristic_direction(G, W, i, n):
         n[0] = 1.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _stencil_difference(W, Wg, m, i, q):
     """q <- W_m - W_i (m a stencil entry: cell or ghost -1-m)."""
     for v in range(q.shape[0]):
         q[v] = stencil_value(W, Wg, m, v) - W[i, v]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def characteristic_limit_cell(kind, bounded, offsets, nbr, geo, G, W, Wg, eps2, i, params,
                               n, q, ch, lo, hi, gc):
     """G[i] <- R diag(alpha) L G[i]: the gradient of cell i limited in the characteristic
@@ -383,20 +401,22 @@ def characteristic_limit_cell(kind, bounded, offsets, nbr, geo, G, W, Wg, eps2, 
 
 @threaded(cache=True)
 def ratio_limiter_kernel(kind, offsets, nbr, d, grad, W, Wg, eps2, alpha):
-    """alpha[i, v] <- ``ratio_alpha_cell`` for every cell and variable."""
+    """alpha[i, :] <- ``ratio_alpha_cell`` for every cell."""
     n, nvar = W.shape
+    wmin = np.empty((n, nvar))  # scratch rows
+    wmax = np.empty((n, nvar))
     for i in prange(n):
-        for v in range(nvar):
-            alpha[i, v] = ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, v)
+        ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin[i], wmax[i], alpha[i])
 
 
 @threaded(cache=True)
 def bounds_limiter_kernel(kind, offsets, nbr, r, grad, W, Wg, eps2, alpha):
-    """alpha[i, v] <- ``bounds_alpha_cell`` for every cell and variable."""
+    """alpha[i, :] <- ``bounds_alpha_cell`` for every cell."""
     n, nvar = W.shape
+    wmin = np.empty((n, nvar))  # scratch rows
+    wmax = np.empty((n, nvar))
     for i in prange(n):
-        for v in range(nvar):
-            alpha[i, v] = bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, v)
+        bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin[i], wmax[i], alpha[i])
 
 
 @dataclass(frozen=True)

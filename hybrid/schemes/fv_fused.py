@@ -102,13 +102,13 @@ def limited_gradients(kind, bounded, characteristic, offsets, nbr, wd, Minv, geo
                 characteristic_limit_cell(kind, bounded, offsets, nbr, geo, G, W, Wg, eps2, i,
                                           params, nv, q, ch, lo, hi, gc)
             elif kind != 0:
+                if bounded:
+                    bounds_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, lo, hi, q)
+                else:
+                    ratio_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, lo, hi, q)
                 for v in range(nvar):
-                    if bounded:
-                        a = bounds_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, v)
-                    else:
-                        a = ratio_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, v)
                     for b in range(dim):
-                        G[i, v, b] *= a
+                        G[i, v, b] *= q[v]
             if hancock:
                 primitive_time_derivative_row(W, G, i, params, dt_half, Wp, W, False)  # at rest
             else:
