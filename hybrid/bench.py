@@ -140,7 +140,9 @@ def _loop_cpu(case, repeats, threads=None):
     a warm-up, on ``threads`` threads (None: those ``run_case`` would use)."""
     from hybrid.run import RunLoop, kernel_threads
 
-    RunLoop(case, write=False, max_steps=2).run()
+    warm = RunLoop(case, write=False, max_steps=2)
+    with kernel_threads(warm.scheme.mesh.n_cells, threads):  # compiles the kernels timed below
+        warm.run()
     cpu = []
     for _ in range(repeats):
         loop = RunLoop(case, write=False)
