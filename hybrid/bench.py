@@ -207,6 +207,20 @@ def bench_fv2d_accuracy(repeats=3, size="full"):
     return _vortex_accuracy("fv2d_accuracy", overrides, t_end, repeats)
 
 
+def bench_fv2d_accuracy_hancock(repeats=3, size="full"):
+    """``fv2d_accuracy`` with the finite volumes' robust default integrator, MUSCL-Hancock
+    (one flux evaluation per step, as every other shipped FV case), at CFL 1.0 of the
+    project's time step dt = CFL |cell| / sum_f |lambda_f| |f| (time.check_cfl's guard; 1.8
+    goes unstable on level 1): the same triangles, flux, limiter and fits."""
+    from hybrid.studies.fv import MESHES
+
+    levels, t_end = ((0, 1, 2), 10.0) if size == "full" else ((0, 1), 2.0)
+    overrides = [{"mesh.file": str(MESHES / f"vortex_periodic_tri_{level}.msh"),
+                  "time.integrator": "hancock", "time.cfl": 1.0,
+                  "time.t_end": t_end, "output.snapshots": 1} for level in levels]
+    return _vortex_accuracy("fv2d_accuracy_hancock", overrides, t_end, repeats)
+
+
 def bench_fv2d_accuracy_quad(repeats=3, size="full"):
     """``fv2d_accuracy`` on periodic squares (N x N = 64^2, 96^2, 128^2 on [0, 10]^2;
     'small': 32^2, 48^2 to t = 2) with MUSCL-Hancock at CFL 1.2 of the project's time step
@@ -537,6 +551,7 @@ def bench_hybrid2d(repeats=5, size="full"):
 
 BENCHMARKS = {"fv1d_hancock": bench_fv1d_hancock, "fv1d_accuracy": bench_fv1d_accuracy, "fv2d": bench_fv2d,
               "fv2d_hancock": bench_fv2d_hancock, "fv2d_accuracy": bench_fv2d_accuracy,
+              "fv2d_accuracy_hancock": bench_fv2d_accuracy_hancock,
               "fv2d_accuracy_quad": bench_fv2d_accuracy_quad}
 BENCHMARKS.update(sph2d=bench_sph2d, sph2d_neighbours=bench_sph2d_neighbours)
 BENCHMARKS.update(sph_ale2d=bench_sph_ale2d, hybrid2d=bench_hybrid2d)

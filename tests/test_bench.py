@@ -185,6 +185,19 @@ def test_fv2d_accuracy_measures_the_vortex_study_l1():
     assert r["threads"] == 1 and min(r["cpu_seconds"]) > 0.0
 
 
+def test_fv2d_accuracy_with_hancock_converges_at_second_order():
+    """bench fv2d_accuracy_hancock ('small': levels 0-1 to t = 2, MUSCL-Hancock at CFL 1):
+    second order on the smooth vortex against exact triangle averages, in fewer steps than
+    the shipped SSP-RK3 at CFL 0.6."""
+    from hybrid.bench import bench_fv2d_accuracy, bench_fv2d_accuracy_hancock
+
+    r = bench_fv2d_accuracy_hancock(repeats=1, size="small")
+    assert 1.8 <= r["order"] <= 2.3, r
+    assert r["threads"] == 1 and min(r["cpu_seconds"]) > 0.0
+    rk3 = bench_fv2d_accuracy(repeats=1, size="small")
+    assert all(a < b for a, b in zip(r["steps"], rk3["steps"])), (r, rk3)
+
+
 def test_fv2d_accuracy_on_squares_converges_at_second_order():
     """bench fv2d_accuracy_quad ('small': 32^2 and 48^2 squares to t = 2, MUSCL-Hancock at a
     Courant sum of 0.6): second order on the smooth vortex, against exact cell averages."""
