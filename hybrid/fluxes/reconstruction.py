@@ -181,20 +181,27 @@ def extrapolated_ghost_map(st: Stencil, faces: np.ndarray):
 
 # --------------------------------------------------------------------------- gradients
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stencil_value(W, Wg, m, v):
-    """Variable v of stencil entry m: cell m (m >= 0) or ghost -1-m (m < 0)."""
-    if m >= 0:
-        return W[m, v]
-    return Wg[-1 - m, v]
+    """Variable v of stencil entry m: cell m (m >= 0) or ghost -1-m (m < 0). Both rows are
+    read before the choice, which is then on scalars only (an array read inside a branch of
+    an inlined helper costs an atomic reference count per call: ``hybrid.rowloads``), so Wg
+    must have a row even where the mesh has no boundary face (``ghost_rows``)."""
+    a = W[max(m, 0), v]
+    b = Wg[max(-1 - m, 0), v]
+    return a if m >= 0 else b
 
 
-@njit(cache=True)
+def ghost_rows(Wg, nvar):
+    """Wg, or one row of zeros where it has none (what ``stencil_value`` reads)."""
+    return Wg if Wg.shape[0] else np.zeros((1, nvar))
+
+
+@njit(cache=True, inline="always")
 def ls_gradient_cell(offsets, nbr, wd, Minv, W, Wg, i, grad):
     """grad[i, v, :] <- M_i^-1 sum_k w_k d_k (W_k[v] - W_i[v]) for every v (W_k = Wg[-1-nbr]
     for ghosts); index-based, for parallel loops. The stencil entries are the outer loop
-    (each neighbour's row read once, every variable from it): a loop over variables
-    outside, reading the cell-or-ghost entry per variable, ran 10x slower."""
+    (each neighbour's row read once, every variable from it)."""
     nvar = W.shape[1]
     dim = wd.shape[1]
     for v in range(nvar):
@@ -202,16 +209,10 @@ def ls_gradient_cell(offsets, nbr, wd, Minv, W, Wg, i, grad):
             grad[i, v, a] = 0.0
     for k in range(offsets[i], offsets[i + 1]):
         m = nbr[k]
-        if m >= 0:
-            for v in range(nvar):
-                dv = W[m, v] - W[i, v]
-                for a in range(dim):
-                    grad[i, v, a] += wd[k, a] * dv
-        else:
-            for v in range(nvar):
-                dv = Wg[-1 - m, v] - W[i, v]
-                for a in range(dim):
-                    grad[i, v, a] += wd[k, a] * dv
+        for v in range(nvar):
+            dv = stencil_value(W, Wg, m, v) - W[i, v]
+            for a in range(dim):
+                grad[i, v, a] += wd[k, a] * dv
     for v in range(nvar):
         b0 = grad[i, v, 0]
         b1 = grad[i, v, 1] if dim > 1 else 0.0
@@ -237,11 +238,11 @@ def _ghosts(st: Stencil, W, Wghost):
     if Wghost is None:
         if nb:
             raise ValueError("ghost states are required: the mesh has boundary faces")
-        return np.zeros((0, W.shape[1]))
+        return np.zeros((1, W.shape[1]))  # read by ``stencil_value``, never used
     Wg = np.ascontiguousarray(Wghost, dtype=np.float64)
     if Wg.shape != (nb, W.shape[1]):
         raise ValueError(f"Wghost must be (n_bfaces, nvar) = {(nb, W.shape[1])}, got {Wg.shape}")
-    return Wg
+    return ghost_rows(Wg, W.shape[1])
 
 
 def ls_gradient(st: Stencil, W, Wghost=None, out=None) -> np.ndarray:
@@ -257,7 +258,7 @@ def ls_gradient(st: Stencil, W, Wghost=None, out=None) -> np.ndarray:
 
 # --------------------------------------------------------------------------- limiters
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax):
     """wmin[v], wmax[v] <- the range of every variable v over cell i and its stencil
     (ghosts included); the stencil entries the outer loop (``ls_gradient_cell``)."""
@@ -268,12 +269,12 @@ def stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax):
     for k in range(offsets[i], offsets[i + 1]):
         m = nbr[k]
         for v in range(nvar):
-            wk = W[m, v] if m >= 0 else Wg[-1 - m, v]
+            wk = stencil_value(W, Wg, m, v)
             wmax[v] = max(wmax[v], wk)
             wmin[v] = min(wmin[v], wk)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin, wmax, alpha):
     """alpha[v] <- min_k phi(W_k - W_i, grad W_i . d_k) of every variable v in cell i (phi =
     ``phi_by_index(kind)``); faces with |den| not above ``noise_floor`` do not limit.
@@ -287,7 +288,7 @@ def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin, wmax, al
         m = nbr[k]
         for v in range(nvar):
             wi = W[i, v]
-            dw = (W[m, v] if m >= 0 else Wg[-1 - m, v]) - wi
+            dw = stencil_value(W, Wg, m, v) - wi
             den = 0.0
             for c in range(dim):
                 den += grad[i, v, c] * d[k, c]
@@ -295,7 +296,7 @@ def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin, wmax, al
                 alpha[v] = min(alpha[v], phi_by_index(kind, dw, den, eps2[i]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin, wmax, alpha):
     """alpha[v] <- min_k ``bounded_phi`` of every variable v in cell i for the faces k
     (den = grad W_i . r_k), the range over i and its neighbours (ghosts included): the
@@ -315,7 +316,7 @@ def bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin, wmax, a
             alpha[v] = min(alpha[v], bounded_phi(kind, wi, wmin[v], wmax[v], den, tol, eps2[i]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def characteristic_direction(G, W, i, n):
     """n <- the unit vector along grad ln rho + grad ln p of cell i (the normal of a shock,
     contact or rarefaction through it), the x axis where that vanishes (1D: n = 1)."""
@@ -335,14 +336,14 @@ def characteristic_direction(G, W, i, n):
         n[0] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stencil_difference(W, Wg, m, i, q):
     """q <- W_m - W_i (m a stencil entry: cell or ghost -1-m)."""
     for v in range(q.shape[0]):
         q[v] = stencil_value(W, Wg, m, v) - W[i, v]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def characteristic_limit_cell(kind, bounded, offsets, nbr, geo, G, W, Wg, eps2, i, params,
                               n, q, ch, lo, hi, gc):
     """G[i] <- R diag(alpha) L G[i]: the gradient of cell i limited in the characteristic

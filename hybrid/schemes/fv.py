@@ -338,7 +338,7 @@ class FiniteVolume(Scheme):
         half_dt ahead (``fv_fused.limited_gradients``)."""
         n, nvar = W.shape
         G = np.empty((n, nvar, self.law.dim))
-        Wg = self.gradient_ghosts(W)
+        Wg = rec.ghost_rows(self.gradient_ghosts(W), nvar)
         st = self.ls
         kind, bounded, geo, eps2 = rec.limiter_arrays(self.limiter, st)
         Wp = np.empty_like(W)
@@ -393,7 +393,8 @@ class FiniteVolume(Scheme):
             return None
         n, nb = self.mesh.n_cells, self.mesh.bcell.shape[0]
         rows = (np.empty(1), np.empty(3), np.empty(4), np.empty(4), np.empty(4), np.empty((4, 1)))
-        return (np.empty((nb, 3)), np.empty((n, 3, 1)), np.empty((n, 3)), rows, np.empty((3, 3)))
+        # Wg with a row to read on a periodic line (``rec.stencil_value``)
+        return (np.empty((max(nb, 1), 3)), np.empty((n, 3, 1)), np.empty((n, 3)), rows, np.empty((3, 3)))
 
     def _line_rhs(self, W):
         """d(w U)/dt of a 1D mesh through ``fv_line.LINE_RATES`` (one kernel call)."""
