@@ -259,9 +259,10 @@ def ls_gradient(st: Stencil, W, Wghost=None, out=None) -> np.ndarray:
 # --------------------------------------------------------------------------- limiters
 
 @njit(cache=True, inline="always")
-def stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax):
+def stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax, tol):
     """wmin[v], wmax[v] <- the range of every variable v over cell i and its stencil
-    (ghosts included); the stencil entries the outer loop (``ls_gradient_cell``)."""
+    (ghosts included), tol[v] <- its ``noise_floor``; the stencil entries the outer loop
+    (``ls_gradient_cell``)."""
     nvar = W.shape[1]
     for v in range(nvar):
         wmin[v] = W[i, v]
@@ -272,16 +273,18 @@ def stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax):
             wk = stencil_value(W, Wg, m, v)
             wmax[v] = max(wmax[v], wk)
             wmin[v] = min(wmin[v], wk)
+    for v in range(nvar):
+        tol[v] = noise_floor(W[i, v], wmin[v], wmax[v])
 
 
 @njit(cache=True, inline="always")
-def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin, wmax, alpha):
+def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin, wmax, tol, alpha):
     """alpha[v] <- min_k phi(W_k - W_i, grad W_i . d_k) of every variable v in cell i (phi =
     ``phi_by_index(kind)``); faces with |den| not above ``noise_floor`` do not limit.
-    Scratch: wmin, wmax (nvar,)."""
+    Scratch: wmin, wmax, tol (nvar,)."""
     nvar = W.shape[1]
     dim = d.shape[1]
-    stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax)
+    stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax, tol)
     for v in range(nvar):
         alpha[v] = 1.0
     for k in range(offsets[i], offsets[i + 1]):
@@ -292,18 +295,18 @@ def ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin, wmax, al
             den = 0.0
             for c in range(dim):
                 den += grad[i, v, c] * d[k, c]
-            if abs(den) > noise_floor(wi, wmin[v], wmax[v]):
+            if abs(den) > tol[v]:
                 alpha[v] = min(alpha[v], phi_by_index(kind, dw, den, eps2[i]))
 
 
 @njit(cache=True, inline="always")
-def bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin, wmax, alpha):
+def bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin, wmax, tol, alpha):
     """alpha[v] <- min_k ``bounded_phi`` of every variable v in cell i for the faces k
     (den = grad W_i . r_k), the range over i and its neighbours (ghosts included): the
-    Barth-Jespersen / Venkatakrishnan factor. Scratch: wmin, wmax (nvar,)."""
+    Barth-Jespersen / Venkatakrishnan factor. Scratch: wmin, wmax, tol (nvar,)."""
     nvar = W.shape[1]
     dim = r.shape[1]
-    stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax)
+    stencil_ranges(offsets, nbr, W, Wg, i, wmin, wmax, tol)
     for v in range(nvar):
         alpha[v] = 1.0
     for k in range(offsets[i], offsets[i + 1]):
@@ -312,8 +315,7 @@ def bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin, wmax, a
             den = 0.0
             for c in range(dim):
                 den += grad[i, v, c] * r[k, c]
-            tol = noise_floor(wi, wmin[v], wmax[v])
-            alpha[v] = min(alpha[v], bounded_phi(kind, wi, wmin[v], wmax[v], den, tol, eps2[i]))
+            alpha[v] = min(alpha[v], bounded_phi(kind, wi, wmin[v], wmax[v], den, tol[v], eps2[i]))
 
 
 @njit(cache=True, inline="always")
@@ -406,8 +408,9 @@ def ratio_limiter_kernel(kind, offsets, nbr, d, grad, W, Wg, eps2, alpha):
     n, nvar = W.shape
     wmin = np.empty((n, nvar))  # scratch rows
     wmax = np.empty((n, nvar))
+    tol = np.empty((n, nvar))
     for i in prange(n):
-        ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin[i], wmax[i], alpha[i])
+        ratio_alpha_cell(kind, offsets, nbr, d, grad, W, Wg, eps2, i, wmin[i], wmax[i], tol[i], alpha[i])
 
 
 @threaded(cache=True)
@@ -416,8 +419,9 @@ def bounds_limiter_kernel(kind, offsets, nbr, r, grad, W, Wg, eps2, alpha):
     n, nvar = W.shape
     wmin = np.empty((n, nvar))  # scratch rows
     wmax = np.empty((n, nvar))
+    tol = np.empty((n, nvar))
     for i in prange(n):
-        bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin[i], wmax[i], alpha[i])
+        bounds_alpha_cell(kind, offsets, nbr, r, grad, W, Wg, eps2, i, wmin[i], wmax[i], tol[i], alpha[i])
 
 
 @dataclass(frozen=True)

@@ -103,9 +103,9 @@ def limited_gradients(kind, bounded, characteristic, offsets, nbr, wd, Minv, geo
                                           params, nv, q, ch, lo, hi, gc)
             elif kind != 0:
                 if bounded:
-                    bounds_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, lo, hi, q)
+                    bounds_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, lo, hi, ch, q)
                 else:
-                    ratio_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, lo, hi, q)
+                    ratio_alpha_cell(kind, offsets, nbr, geo, G, W, Wg, eps2, i, lo, hi, ch, q)
                 for v in range(nvar):
                     for b in range(dim):
                         G[i, v, b] *= q[v]
